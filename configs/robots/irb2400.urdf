@@ -1,21 +1,33 @@
 <?xml version="1.0"?>
 <!--
   ABB IRB 2400 (/16, /10), kinematics after the ROS-Industrial support package
-  abb_irb2400_support (urdf/irb2400.urdf): joint origins, axes, position and velocity limits.
+  abb_irb2400_support (ros-industrial/abb, urdf/irb2400_macro.xacro and the generated
+  urdf/irb2400.urdf): joint origins, axes, position and velocity limits, the tool0 flange frame
+  (z out of the flange, rpy 0 pi/2 0 on link_6) and the `base` frame (ABB base coordinates,
+  here identical to base_link). Checked value by value against that file; the one deviation is
+  pi/2 written in full (1.5707963267948966 instead of 1.5708, which tilted tool0 by 3.7e-6 rad).
+  Joint_4 sits 0.258 m along the forearm and joint_5 0.497 m further, as in ROS-I (where the
+  meshes are split); the wrist centre is at x 0.855 m, z 1.455 m in the zero pose.
+
+  The URDF ends at tool0 on purpose: the TCP (probe, gripper) is set per experiment in the
+  config (`[cell.tool] tcp_xyz`) and added in code (service.kinematics.ArmKinematics(tcp=...)).
+
   The public URDF carries no inertial data; the <inertial> blocks below are assumptions, each
   explained in the comment beside it. ABB's product specification gives the totals we respect:
-  robot mass about 380 kg, handling capacity 16 kg (IRB 2400/16), reach 1.55 m.
-  Inertia tensors are those of solid boxes/cylinders of the link's rough envelope and mass,
-  about the centre of mass and in the link frame.
+  robot mass about 380 kg (the link masses below add up to 380 kg), handling capacity 16 kg
+  (IRB 2400/16), reach 1.55 m. Inertia tensors are those of solid boxes/cylinders of the link's
+  rough envelope and mass, about the centre of mass and in the link frame
+  (box: Ixx = m (b^2 + c^2) / 12; cylinder along x: Ixx = m r^2 / 2, Iyy = m (3 r^2 + L^2) / 12).
 -->
 <robot name="abb_irb2400">
   <link name="base_link">
-    <!-- Fixed foot and base casting: ~120 kg (not moved, only for completeness).
+    <!-- Fixed foot and base casting: the rest of the 380 kg total, 190.5 kg (never moves, so
+         it does not enter the arm dynamics; only for completeness).
          Box 0.72 x 0.72 x 0.25 m centred 0.12 m above the floor. -->
     <inertial>
       <origin xyz="0 0 0.12" rpy="0 0 0"/>
-      <mass value="120.0"/>
-      <inertia ixx="5.81" ixy="0" ixz="0" iyy="5.81" iyz="0" izz="10.37"/>
+      <mass value="190.5"/>
+      <inertia ixx="9.22" ixy="0" ixz="0" iyy="9.22" iyz="0" izz="16.46"/>
     </inertial>
   </link>
   <link name="link_1">
@@ -38,21 +50,24 @@
   </link>
   <link name="link_3">
     <!-- Upper-arm housing with the axis-4 to axis-6 motors mounted behind axis 3 (the motors
-         counterbalance the forearm): ~35 kg, centre slightly behind and above axis 3;
+         counterbalance the forearm), plus the fixed first 0.258 m of the forearm up to
+         joint_4: 35 kg housing with its centre at (0.05, 0, 0.10) and 3 kg of tube at
+         (0.13, 0, 0.135), together 38 kg with the centre at (0.056, 0, 0.103);
          box 0.40 x 0.25 x 0.30 m. -->
     <inertial>
-      <origin xyz="0.05 0 0.10" rpy="0 0 0"/>
-      <mass value="35.0"/>
-      <inertia ixx="0.45" ixy="0" ixz="0" iyy="0.73" iyz="0" izz="0.65"/>
+      <origin xyz="0.056 0 0.103" rpy="0 0 0"/>
+      <mass value="38.0"/>
+      <inertia ixx="0.483" ixy="0" ixz="0" iyy="0.792" iyz="0" izz="0.705"/>
     </inertial>
   </link>
   <link name="link_4">
-    <!-- Forearm tube from axis 4 to the wrist (0.755 m): ~15 kg, centre at mid-length;
-         cylinder r 0.07 m, length 0.70 m along x. -->
+    <!-- Rotating forearm tube from joint_4 to the wrist (0.497 m, the rest of the 0.755 m
+         forearm is in link_3): ~12 kg, centre at mid-length; cylinder r 0.07 m, length
+         0.497 m along x. -->
     <inertial>
-      <origin xyz="0.38 0 0" rpy="0 0 0"/>
-      <mass value="15.0"/>
-      <inertia ixx="0.037" ixy="0" ixz="0" iyy="0.63" iyz="0" izz="0.63"/>
+      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <mass value="12.0"/>
+      <inertia ixx="0.0294" ixy="0" ixz="0" iyy="0.262" iyz="0" izz="0.262"/>
     </inertial>
   </link>
   <link name="link_5">
@@ -96,14 +111,14 @@
     <limit lower="-1.0472" upper="1.1345" effort="0" velocity="2.618"/>
   </joint>
   <joint name="joint_4" type="revolute">
-    <origin xyz="0 0 0.135" rpy="0 0 0"/>
+    <origin xyz="0.258 0 0.135" rpy="0 0 0"/>
     <parent link="link_3"/>
     <child link="link_4"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.49" upper="3.49" effort="0" velocity="6.2832"/>
   </joint>
   <joint name="joint_5" type="revolute">
-    <origin xyz="0.755 0 0" rpy="0 0 0"/>
+    <origin xyz="0.497 0 0" rpy="0 0 0"/>
     <parent link="link_4"/>
     <child link="link_5"/>
     <axis xyz="0 1 0"/>
@@ -117,7 +132,7 @@
     <limit lower="-6.9813" upper="6.9813" effort="0" velocity="7.854"/>
   </joint>
   <joint name="joint_6-tool0" type="fixed">
-    <origin xyz="0 0 0" rpy="0 1.5708 0"/>
+    <origin xyz="0 0 0" rpy="0 1.5707963267948966 0"/>
     <parent link="link_6"/>
     <child link="tool0"/>
   </joint>
