@@ -1,0 +1,184 @@
+"""F/T sensor processing: tare, tool-gravity compensation, low-pass, frame transforms.
+
+Pure numpy; time is passed in. Wrenches are ``[fx, fy, fz, nx, ny, nz]`` (N, N·m).
+
+Sign convention: the sensor reports the wrench the *environment* exerts on the tool, about the
+sensor origin, in sensor axes (sensor frame = tool0). The tool's own weight then shows up as the
+force ``R_world_sensorᵀ · m · g`` applied at the tool's centre of mass ``com``, i.e. torque
+``com × f``; compensation subtracts both.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ToolLoad", "WrenchProcessor"]
+
+FloatArray = NDArray[np.float64]
+
+#: Tolerance on ``RᵀR − I`` (max abs entry) when checking a rotation matrix.
+ROTATION_TOL = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class ToolLoad:
+    """The sensor-side tool: mass (kg) and centre of mass (m, in the sensor frame).
+
+    Compared by identity (it holds an array).
+    """
+
+    mass: float
+    com: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        com = np.asarray(self.com, dtype=np.float64).reshape(-1)
+        if com.shape != (3,) or not np.all(np.isfinite(com)):
+            raise ValueError(f"ToolLoad.com must be 3 finite values, got {self.com!r}")
+        if not math.isfinite(self.mass) or self.mass < 0.0:
+            raise ValueError(f"ToolLoad.mass must be finite and >= 0, got {self.mass!r}")
+        com.setflags(write=False)
+        object.__setattr__(self, "com", com)
+
+
+def _vector(value: ArrayLike, n: int, name: str) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has non-finite values: {arr.tolist()}")
+    return arr
+
+
+def _rotation(value: ArrayLike, name: str) -> FloatArray:
+    R = np.asarray(value, dtype=np.float64)
+    if R.shape != (3, 3):
+        raise ValueError(f"{name} must have shape (3, 3), got {R.shape}")
+    if not np.all(np.isfinite(R)):
+        raise ValueError(f"{name} has non-finite values")
+    if float(np.max(np.abs(R.T @ R - np.eye(3)))) > ROTATION_TOL or np.linalg.det(R) <= 0.0:
+        raise ValueError(f"{name} is not a rotation matrix")
+    return R
+
+
+class WrenchProcessor:
+    """Bias removal, tool-weight compensation and a first-order low-pass, in the sensor frame.
+
+    ``cutoff_hz=math.inf`` disables the filter. Not thread-safe: use from the control loop.
+    """
+
+    def __init__(
+        self,
+        tool: ToolLoad,
+        *,
+        cutoff_hz: float,
+        gravity: ArrayLike = (0.0, 0.0, -9.81),
+    ) -> None:
+        if not cutoff_hz > 0.0:  # also rejects NaN
+            raise ValueError(f"cutoff_hz must be > 0, got {cutoff_hz!r}")
+        self._tool = tool
+        self._tau = 0.0 if math.isinf(cutoff_hz) else 1.0 / (2.0 * math.pi * cutoff_hz)
+        self._weight_world = tool.mass * _vector(gravity, 3, "gravity")
+        self._bias = np.zeros(6)
+        self._tared = False
+        self._y: FloatArray | None = None
+        self._last_t = 0.0
+
+    @property
+    def tool(self) -> ToolLoad:
+        """The tool load being compensated."""
+        return self._tool
+
+    @property
+    def time_constant(self) -> float:
+        """Low-pass time constant τ = 1 / (2π f_c), s (0 when unfiltered)."""
+        return self._tau
+
+    @property
+    def bias(self) -> FloatArray:
+        """Sensor bias recorded by :meth:`tare` (a copy; zeros before any tare)."""
+        return self._bias.copy()
+
+    @property
+    def is_tared(self) -> bool:
+        """True once :meth:`tare` has succeeded (until :meth:`reset`)."""
+        return self._tared
+
+    def tool_wrench(self, R_world_sensor: ArrayLike) -> FloatArray:
+        """The tool's weight as the sensor sees it at this orientation (sensor frame)."""
+        R = _rotation(R_world_sensor, "R_world_sensor")
+        return self._tool_wrench(R)
+
+    def _tool_wrench(self, R: FloatArray) -> FloatArray:
+        f = R.T @ self._weight_world
+        return np.concatenate((f, np.cross(self._tool.com, f)))
+
+    def tare(self, raw: ArrayLike, R_world_sensor: ArrayLike) -> None:
+        """Record bias = raw − tool weight at this orientation; restarts the filter.
+
+        Call it out of contact. Raises ``ValueError`` on malformed or non-finite input.
+        """
+        w = _vector(raw, 6, "raw wrench")
+        R = _rotation(R_world_sensor, "R_world_sensor")
+        self._bias = w - self._tool_wrench(R)
+        self._tared = True
+        self._y = None
+
+    def process(self, raw: ArrayLike, R_world_sensor: ArrayLike, now: float) -> FloatArray:
+        """Return the filtered contact wrench (sensor frame): bias and tool weight removed.
+
+        The low-pass is discretised exactly for the actual ``dt`` since the previous call;
+        the first call (and the first after :meth:`tare`/:meth:`reset`) initialises it. A call
+        with the same ``now`` returns the held value. Raises ``ValueError`` on malformed or
+        non-finite input or time going backwards; the filter state is then left unchanged.
+        """
+        w = _vector(raw, 6, "raw wrench")
+        R = _rotation(R_world_sensor, "R_world_sensor")
+        if not math.isfinite(now):
+            raise ValueError(f"now must be finite, got {now!r}")
+        u = w - self._bias - self._tool_wrench(R)
+        if self._y is None:
+            self._y = u
+        else:
+            dt = now - self._last_t
+            if dt < 0.0:
+                raise ValueError(f"time went backwards: now={now} < previous {self._last_t}")
+            alpha = 1.0 if self._tau == 0.0 else -math.expm1(-dt / self._tau)
+            self._y = self._y + alpha * (u - self._y)
+        self._last_t = now
+        return self._y.copy()
+
+    def reset(self) -> None:
+        """Forget the bias and the filter state (back to as constructed)."""
+        self._bias = np.zeros(6)
+        self._tared = False
+        self._y = None
+        self._last_t = 0.0
+
+    @staticmethod
+    def to_frame(
+        wrench_sensor: ArrayLike,
+        R_target_sensor: ArrayLike,
+        p_target_sensor_in_target: ArrayLike,
+    ) -> FloatArray:
+        """Express a sensor-frame wrench in a target frame, about the target's origin.
+
+        ``f_t = R f_s``, ``n_t = R n_s + p × f_t`` with ``p`` the sensor origin relative to the
+        target origin, in target axes. For the wrench at the TCP in world axes use
+        ``R = R_world_sensor`` and ``p = p_world_sensor − p_world_tcp``.
+        """
+        w = np.asarray(wrench_sensor, dtype=np.float64)
+        if w.shape != (6,):
+            raise ValueError(f"wrench must have shape (6,), got {w.shape}")
+        R = np.asarray(R_target_sensor, dtype=np.float64)
+        if R.shape != (3, 3):
+            raise ValueError(f"R_target_sensor must have shape (3, 3), got {R.shape}")
+        p = np.asarray(p_target_sensor_in_target, dtype=np.float64)
+        if p.shape != (3,):
+            raise ValueError(f"p_target_sensor_in_target must have shape (3,), got {p.shape}")
+        f = R @ w[:3]
+        n = R @ w[3:] + np.cross(p, f)
+        return np.concatenate((f, n))
