@@ -1,0 +1,134 @@
+"""EGM messages in SI units, independent of protobuf.
+
+These are the values the rest of forceplan works with: metres, radians, newtons, seconds,
+quaternions scalar-first ``[w, x, y, z]``. Conversion to and from EGM's millimetres and degrees
+happens only in :mod:`adapters.egm.codec`.
+
+Arrays are ``float64`` numpy arrays made read-only, so the frozen dataclasses really are
+immutable. Dataclass equality is identity (``eq=False``): compare fields with numpy.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "FloatArray",
+    "MciState",
+    "MotorState",
+    "RapidState",
+    "RobotFeedback",
+    "SensorCommand",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class MotorState(enum.IntEnum):
+    """``EgmMotorState.MotorStateType`` (values are the wire values)."""
+
+    UNDEFINED = 0
+    ON = 1
+    OFF = 2
+
+
+class MciState(enum.IntEnum):
+    """``EgmMCIState.MCIStateType``: state of the EGM motion-control instruction."""
+
+    UNDEFINED = 0
+    ERROR = 1
+    STOPPED = 2
+    RUNNING = 3
+
+
+class RapidState(enum.IntEnum):
+    """``EgmRapidCtrlExecState.RapidCtrlExecStateType``: RAPID program execution."""
+
+    UNDEFINED = 0
+    STOPPED = 1
+    RUNNING = 2
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RobotFeedback:
+    """One ``EgmRobot`` datagram (robot -> sensor), in SI units.
+
+    Attributes:
+        seqno: the robot's ``header.seqno`` (0 at the start of a robot session).
+        time_ms: the robot's ``header.tm`` in ms (its own clock), ``None`` if absent.
+        joints: measured joint positions, shape (6,), rad (``feedBack.joints``).
+        tcp_position: measured TCP position, shape (3,), m (``feedBack.cartesian.pos``).
+        tcp_quaternion: measured TCP orientation, shape (4,), unit, ``[w, x, y, z]``.
+        planned_joints: planned joint positions, shape (6,), rad.
+        planned_position: planned TCP position, shape (3,), m.
+        planned_quaternion: planned TCP orientation, shape (4,), ``[w, x, y, z]``.
+        clock_s: ``feedBack.time`` (EgmClock) as seconds since 1970.
+        motor_state, mci_state, rapid_state: controller states (UNDEFINED if absent).
+        mci_convergence_met: ``mciConvergenceMet``.
+        measured_force: ``measuredForce.force``, shape (6,), N and N·m.
+        fc_active: ``measuredForce.fcActive`` (force control active on the controller).
+        utilization_rate: ``utilizationRate`` (controller's EGM utilisation, %).
+        move_index: ``moveIndex``.
+        collision_triggered: ``CollisionInfo.collsionTriggered``.
+        test_signals: ``testSignals.signals``, shape (k,), k <= 6.
+        collision_quota: ``CollisionInfo.collDetQuota``, shape (k,), k <= 6.
+        rapid_dnum: ``RAPIDfromRobot.dnum``, shape (k,), k <= 40.
+        rapid_digital: ``RAPIDfromRobot.digVal``.
+    """
+
+    seqno: int
+    time_ms: int | None
+    joints: FloatArray
+    tcp_position: FloatArray | None = None
+    tcp_quaternion: FloatArray | None = None
+    planned_joints: FloatArray | None = None
+    planned_position: FloatArray | None = None
+    planned_quaternion: FloatArray | None = None
+    clock_s: float | None = None
+    motor_state: MotorState = MotorState.UNDEFINED
+    mci_state: MciState = MciState.UNDEFINED
+    rapid_state: RapidState = RapidState.UNDEFINED
+    mci_convergence_met: bool | None = None
+    measured_force: FloatArray | None = None
+    fc_active: bool | None = None
+    utilization_rate: float | None = None
+    move_index: int | None = None
+    collision_triggered: bool | None = None
+    test_signals: FloatArray | None = None
+    collision_quota: FloatArray | None = None
+    rapid_dnum: FloatArray | None = None
+    rapid_digital: bool | None = None
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SensorCommand:
+    """One ``EgmSensor`` datagram (sensor -> robot), in SI units.
+
+    Attributes:
+        seqno: the sensor's ``header.seqno`` (0 if the sender did not set it).
+        time_ms: the sensor's ``header.tm`` in ms, ``None`` if absent (abb-robot-client).
+        joints: joint position target, shape (6,), rad (``planned.joints``).
+        position: TCP position target, shape (3,), m (``planned.cartesian.pos``).
+        quaternion: TCP orientation target, shape (4,), unit ``[w, x, y, z]``
+            (``planned.cartesian.orient``, or converted from ``planned.cartesian.euler``,
+            which wins if both are sent).
+        joint_speeds: joint speed reference, shape (6,), rad/s (``speedRef.joints``).
+        cartesian_speeds: TCP speed reference, shape (6,), m/s then rad/s
+            (``speedRef.cartesians``).
+        rapid_dnum: ``RAPIDtoRobot.dnum``, shape (k,), k <= 40 (passed through, no units).
+        rapid_digital: ``RAPIDtoRobot.digVal``.
+    """
+
+    seqno: int
+    time_ms: int | None = None
+    joints: FloatArray | None = None
+    position: FloatArray | None = None
+    quaternion: FloatArray | None = None
+    joint_speeds: FloatArray | None = None
+    cartesian_speeds: FloatArray | None = None
+    rapid_dnum: FloatArray | None = None
+    rapid_digital: bool | None = None
