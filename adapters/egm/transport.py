@@ -1,0 +1,336 @@
+"""Thin asyncio UDP transports around the sans-I/O EGM sessions.
+
+All protocol logic lives in :mod:`adapters.egm.session`; this module only moves datagrams,
+stamps them with ``loop.time()``, re-arms the session's timer with ``loop.call_at`` and keeps
+the newest value in a latest-value slot (older values are overwritten: that is the EGM rule,
+the newest packet wins). Works on the default asyncio loop and on uvloop.
+
+Example (service side)::
+
+    async with await EgmSensorEndpoint.open("0.0.0.0", 6511) as ep:
+        while True:
+            fb = await ep.next_feedback(timeout=0.1)
+            if fb is None:
+                ...  # watchdog: no feedback for 100 ms
+                continue
+            ep.send_command(joints=target)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from types import TracebackType
+from typing import Self
+
+import numpy.typing as npt
+
+from adapters.egm.codec import EgmError
+from adapters.egm.messages import RobotFeedback, SensorCommand
+from adapters.egm.session import (
+    Address,
+    CommandReceived,
+    EgmEvent,
+    FeedbackReceived,
+    RobotSession,
+    SensorSession,
+)
+
+__all__ = ["EgmClosedError", "EgmRobotEndpoint", "EgmSensorEndpoint"]
+
+logger = logging.getLogger("forceplan.egm")
+
+
+class EgmClosedError(EgmError):
+    """The endpoint was closed (raised by waits that can no longer complete)."""
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, owner: _Endpoint) -> None:
+        self._owner = owner
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        self._owner._datagram(data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        # e.g. ICMP port unreachable after the peer went away; not fatal for UDP.
+        self._owner.socket_errors += 1
+        logger.debug("egm: socket error: %r", exc)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._owner._lost(exc)
+
+
+class _Endpoint:
+    """Shared plumbing: socket, latest-value wakeups, close, async context manager."""
+
+    def __init__(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._transport: asyncio.DatagramTransport | None = None
+        self._wakeup = asyncio.Event()
+        self._closed = False
+        self._lost_future: asyncio.Future[None] = self._loop.create_future()
+        self._count = 0  # values put in the latest-value slot
+        self._returned = 0  # value count at the last next_*() return
+        self.received = 0
+        """Datagrams received (valid or not)."""
+        self.sent = 0
+        """Datagrams sent."""
+        self.socket_errors = 0
+        """Errors reported by the socket (error_received)."""
+
+    async def _bind(self, local_addr: tuple[str, int]) -> None:
+        transport, _ = await self._loop.create_datagram_endpoint(
+            lambda: _Protocol(self), local_addr=local_addr
+        )
+        self._transport = transport
+
+    @property
+    def local_address(self) -> Address:
+        """The bound ``(host, port)`` (read the port back after binding port 0)."""
+        if self._transport is None:
+            raise EgmClosedError("endpoint not open")
+        addr: Address = self._transport.get_extra_info("sockname")
+        return addr
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def _datagram(self, data: bytes, addr: Address) -> None:
+        raise NotImplementedError
+
+    def _publish(self) -> None:
+        self._count += 1
+        self._wakeup.set()
+
+    async def _wait_newer(self, timeout: float | None) -> bool:
+        """Wait for a value newer than the last one returned; False on timeout."""
+        try:
+            async with asyncio.timeout(timeout):
+                while self._count == self._returned:
+                    if self._closed:
+                        raise EgmClosedError("endpoint closed")
+                    self._wakeup.clear()
+                    await self._wakeup.wait()
+        except TimeoutError:
+            return False
+        self._returned = self._count
+        return True
+
+    def _sendto(self, data: bytes, addr: Address) -> bool:
+        if self._closed or self._transport is None:
+            return False
+        self._transport.sendto(data, addr)
+        self.sent += 1
+        return True
+
+    def _lost(self, exc: Exception | None) -> None:
+        if exc is not None:
+            logger.warning("egm: socket lost: %r", exc)
+        self._closed = True
+        self._wakeup.set()
+        if not self._lost_future.done():
+            self._lost_future.set_result(None)
+
+    def close(self) -> None:
+        """Close the socket; idempotent. Pending waits raise :class:`EgmClosedError`."""
+        if self._closed:
+            return
+        self._closed = True
+        self._wakeup.set()
+        if self._transport is not None:
+            self._transport.close()
+        else:  # pragma: no cover - close before bind finished
+            self._lost(None)
+
+    async def wait_closed(self) -> None:
+        """Wait until the socket is really closed."""
+        await asyncio.shield(self._lost_future)
+
+    async def __aenter__(self) -> Self:
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+        await self.wait_closed()
+
+
+class EgmSensorEndpoint(_Endpoint):
+    """Service side of one EGM channel: a UDP server fed into a :class:`SensorSession`."""
+
+    def __init__(self, session: SensorSession) -> None:
+        super().__init__()
+        self.session = session
+        self.latest: FeedbackReceived | None = None
+        """Newest accepted feedback event (feedback, robot address, arrival time)."""
+        self._timer: asyncio.TimerHandle | None = None
+
+    @classmethod
+    async def open(
+        cls, host: str = "0.0.0.0", port: int = 6510, *, session: SensorSession | None = None
+    ) -> Self:
+        """Bind ``(host, port)`` (port 0: any free port, see :attr:`local_address`).
+
+        Raises:
+            OSError: the address cannot be bound.
+        """
+        ep = cls(session if session is not None else SensorSession())
+        await ep._bind((host, port))
+        return ep
+
+    @property
+    def peer(self) -> Address | None:
+        """The robot's address in the current session (commands go there)."""
+        return self.session.peer
+
+    @property
+    def drops(self) -> dict[str, int]:
+        """Dropped datagrams by reason (the session's counter)."""
+        return dict(self.session.drops)
+
+    @property
+    def latest_feedback(self) -> RobotFeedback | None:
+        return None if self.latest is None else self.latest.feedback
+
+    def _datagram(self, data: bytes, addr: Address) -> None:
+        self.received += 1
+        self._handle(self.session.receive_datagram(data, addr, self._loop.time()))
+        self._arm_timer()
+
+    def _handle(self, events: list[EgmEvent]) -> None:
+        for ev in events:
+            if isinstance(ev, FeedbackReceived):
+                self.latest = ev
+                self._publish()
+
+    def _arm_timer(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        when = self.session.get_timer()
+        if when is not None and not self._closed:
+            self._timer = self._loop.call_at(when, self._on_timer)
+
+    def _on_timer(self) -> None:
+        self._timer = None
+        self._handle(self.session.handle_timer(self._loop.time()))
+        self._arm_timer()
+
+    async def next_feedback(self, timeout: float | None = None) -> RobotFeedback | None:
+        """Newest feedback newer than the one last returned; ``None`` after ``timeout`` s.
+
+        Feedback that arrived in between is skipped (newest wins).
+
+        Raises:
+            EgmClosedError: the endpoint is (or gets) closed.
+        """
+        if not await self._wait_newer(timeout):
+            return None
+        assert self.latest is not None
+        return self.latest.feedback
+
+    def send_command(
+        self,
+        *,
+        joints: npt.ArrayLike | None = None,
+        joint_speeds: npt.ArrayLike | None = None,
+        position: npt.ArrayLike | None = None,
+        quaternion: npt.ArrayLike | None = None,
+        cartesian_speeds: npt.ArrayLike | None = None,
+        rapid_dnum: npt.ArrayLike | None = None,
+        rapid_digital: bool | None = None,
+    ) -> bool:
+        """Build (SI units) and send a command to the robot's source address.
+
+        Returns False, sending nothing, if no robot has been heard yet or the endpoint is
+        closed.
+
+        Raises:
+            ValueError: bad targets (see :meth:`SensorSession.build_command`).
+        """
+        peer = self.session.peer
+        if peer is None or self._closed:
+            return False
+        data = self.session.build_command(
+            self._loop.time(),
+            joints=joints,
+            joint_speeds=joint_speeds,
+            position=position,
+            quaternion=quaternion,
+            cartesian_speeds=cartesian_speeds,
+            rapid_dnum=rapid_dnum,
+            rapid_digital=rapid_digital,
+        )
+        return self._sendto(data, peer)
+
+    def close(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        super().close()
+
+
+class EgmRobotEndpoint(_Endpoint):
+    """Robot side of one EGM channel (simulator, tests): sends feedback to the sensor's
+    address and keeps the newest valid command (via a :class:`RobotSession`)."""
+
+    def __init__(self, sensor_addr: Address, session: RobotSession) -> None:
+        super().__init__()
+        self.sensor_addr = sensor_addr
+        self.session = session
+        self.latest: CommandReceived | None = None
+        """Newest accepted command event."""
+
+    @classmethod
+    async def open(
+        cls,
+        sensor_addr: Address,
+        local_port: int = 0,
+        *,
+        local_host: str = "0.0.0.0",
+        session: RobotSession | None = None,
+    ) -> Self:
+        """Bind ``(local_host, local_port)``; feedback will be sent to ``sensor_addr``.
+
+        Raises:
+            OSError: the address cannot be bound.
+        """
+        ep = cls(sensor_addr, session if session is not None else RobotSession())
+        await ep._bind((local_host, local_port))
+        return ep
+
+    @property
+    def latest_command(self) -> SensorCommand | None:
+        return self.session.latest_command
+
+    @property
+    def drops(self) -> dict[str, int]:
+        return dict(self.session.drops)
+
+    def _datagram(self, data: bytes, addr: Address) -> None:
+        self.received += 1
+        for ev in self.session.receive_datagram(data, addr, self._loop.time()):
+            if isinstance(ev, CommandReceived):
+                self.latest = ev
+                self._publish()
+
+    def send_feedback(self, data: bytes) -> bool:
+        """Send an encoded ``EgmRobot`` datagram (see :meth:`RobotSession.build_feedback`)."""
+        return self._sendto(data, self.sensor_addr)
+
+    async def next_command(self, timeout: float | None = None) -> SensorCommand | None:
+        """Newest command newer than the one last returned; ``None`` after ``timeout`` s.
+
+        Raises:
+            EgmClosedError: the endpoint is (or gets) closed.
+        """
+        if not await self._wait_newer(timeout):
+            return None
+        assert self.latest is not None
+        return self.latest.command
