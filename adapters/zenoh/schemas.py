@@ -1,0 +1,152 @@
+"""msgpack payloads of the command API and the state stream (see docs/zenoh.md).
+
+Requests are msgpack maps validated by pydantic (`extra="forbid"`); an empty payload means
+"no arguments". Replies are `{"ok": true, ...}` or `{"ok": false, "error": "..."}`. Decoding
+never raises anything but `RequestError`, whose message names what was wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Final, TypedDict
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from adapters.zenoh._typed import packb, unpackb
+
+STATE_VERSION: Final = 1
+API_VERSION: Final = 1
+MAX_REQUEST_BYTES: Final = 256 * 1024
+
+
+class RequestError(ValueError):
+    """A request that cannot be served; `str(exc)` is sent back as the reply's error."""
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Empty(_Request):
+    """status, start, stop, pause, resume, tare: no fields."""
+
+
+class SetForce(_Request):
+    newtons: float = Field(description="desired normal force, N")
+
+    @field_validator("newtons")
+    @classmethod
+    def _finite(cls, value: float) -> float:
+        if not math.isfinite(value):
+            raise ValueError("must be finite")
+        return value
+
+
+class LoadTask(_Request):
+    toml: str = Field(min_length=1, description="experiment-file text (TOML)")
+
+
+REQUESTS: Final[dict[str, type[_Request]]] = {
+    "status": Empty,
+    "start": Empty,
+    "stop": Empty,
+    "pause": Empty,
+    "resume": Empty,
+    "tare": Empty,
+    "set_force": SetForce,
+    "load_task": LoadTask,
+}
+
+
+def decode_request(name: str, payload: bytes) -> _Request:
+    """Validate one command request. Raises `RequestError` naming the problem."""
+    model = REQUESTS.get(name)
+    if model is None:
+        known = ", ".join(sorted(REQUESTS))
+        raise RequestError(f"unknown command {name!r} (known: {known})")
+    if len(payload) > MAX_REQUEST_BYTES:
+        raise RequestError(f"request too large ({len(payload)} bytes > {MAX_REQUEST_BYTES})")
+    if not payload:
+        fields: Any = {}
+    else:
+        try:
+            fields = unpackb(payload)
+        except Exception as exc:  # msgpack raises several unrelated types
+            raise RequestError(f"request is not msgpack: {type(exc).__name__}") from exc
+    if fields is None:
+        fields = {}
+    if not isinstance(fields, dict):
+        raise RequestError(f"request must be a msgpack map, got {type(fields).__name__}")
+    try:
+        return model.model_validate(fields, strict=True)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in err['loc']) or 'request'}: {err['msg']}"
+            for err in exc.errors()
+        )
+        raise RequestError(f"invalid {name} request: {problems}") from exc
+
+
+def encode_request(fields: dict[str, Any] | None = None) -> bytes:
+    return packb(fields or {})
+
+
+def ok_reply(**fields: Any) -> bytes:
+    return packb({"ok": True, "v": API_VERSION, **fields}, _plain)
+
+
+def error_reply(error: str, code: str = "invalid") -> bytes:
+    """`code`: invalid (bad request), rejected (unsafe now), busy, closed, internal."""
+    message = {"ok": False, "v": API_VERSION, "error": error, "code": code}
+    return packb(message)
+
+
+def decode_reply(payload: bytes) -> dict[str, Any]:
+    """A reply map; a payload that is not one becomes an error reply (never raises)."""
+    try:
+        reply = unpackb(payload)
+    except Exception as exc:  # msgpack raises several unrelated types
+        return {"ok": False, "error": f"reply is not msgpack: {type(exc).__name__}"}
+    if not isinstance(reply, dict) or not isinstance(reply.get("ok"), bool):
+        return {"ok": False, "error": "reply is not a {ok: bool, ...} map"}
+    return reply
+
+
+class StateSnapshot(TypedDict, total=False):
+    """What the daemon hands to `StatePublisher.publish` for one arm (SI units).
+
+    Required: `t`, `state`. The publisher adds `v`, `seq`, `cycle`, `cell`, `arm`.
+    """
+
+    t: float  # daemon time of the control step, s (monotonic, robot-clocked)
+    state: str  # idle | approach | contact | track | retract | done | fault | paused
+    task: str  # loaded task name
+    force: list[float]  # measured wrench in the task frame [fx, fy, fz, tx, ty, tz], N, N·m
+    force_desired: float  # desired normal force F_d, N
+    force_error: float  # F_d - F_e along the normal, N
+    position_error: list[float]  # x_d - x, [x, y, z], m
+    x_f: list[float]  # force-law position offset, m
+    fault: str | None  # fault reason when state == "fault"
+
+
+def _plain(value: Any) -> Any:
+    # numpy arrays and scalars (and anything else with tolist/item) become plain msgpack values.
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):
+        return tolist()
+    raise TypeError(f"cannot msgpack {type(value).__name__}")
+
+
+def encode_state(message: dict[str, Any]) -> bytes:
+    return packb(message, _plain)
+
+
+def decode_state(payload: bytes) -> dict[str, Any] | None:
+    """A state message, or None when it is not a version-1 state map (never raises)."""
+    try:
+        message = unpackb(payload)
+    except Exception:  # msgpack raises several unrelated types; caller counts the drop
+        return None
+    if not isinstance(message, dict) or message.get("v") != STATE_VERSION:
+        return None
+    return message

@@ -1,0 +1,165 @@
+"""`forceplan client ...` and `forceplan router`: subcommands registered by `service/cli.py`.
+
+    forceplan client [--cell C] [--arm A] [--connect E] [--config F] status|start|stop|pause|
+                     resume|tare|set-force N|load-task FILE|watch [--duration S --count-only]
+    forceplan router [--listen tcp/127.0.0.1:7447] [--config deploy/zenoh-router.json5]
+
+Also runnable alone: `python -m service.cli_zenoh client status`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from adapters.zenoh.config import SessionSettings, open_session
+from service.client import ControlClient, StateWatcher, StreamStats
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+_SIMPLE = ("status", "start", "stop", "pause", "resume", "tare")
+
+
+def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    client = subparsers.add_parser("client", help="command or watch a daemon over zenoh")
+    client.add_argument("--cell", default="cell1")
+    client.add_argument("--arm", default="rob1")
+    client.add_argument("--connect", action="append", help=f"endpoint (default {DEFAULT_ENDPOINT})")
+    client.add_argument("--config", help="zenoh json5 client config (credentials, TLS)")
+    client.add_argument("--timeout", type=float, default=2.0, help="command reply timeout, s")
+    actions = client.add_subparsers(dest="action", required=True)
+    for name in _SIMPLE:
+        actions.add_parser(name)
+    force = actions.add_parser("set-force", help="override the desired normal force")
+    force.add_argument("newtons", type=float)
+    load = actions.add_parser("load-task", help="load an experiment file's task")
+    load.add_argument("file", type=Path)
+    watch = actions.add_parser("watch", help="live view of force, position error and state")
+    watch.add_argument("--duration", type=float, help="stop after S seconds")
+    watch.add_argument("--count-only", action="store_true", help="print a JSON count summary")
+    client.set_defaults(run=_run_client)
+
+    router = subparsers.add_parser("router", help="run a zenoh router until SIGINT/SIGTERM")
+    router.add_argument("--listen", action="append", help=f"endpoint (default {DEFAULT_ENDPOINT})")
+    router.add_argument(
+        "--config", help="zenoh json5 router config (e.g. deploy/zenoh-router.json5)"
+    )
+    router.set_defaults(run=_run_router)
+
+
+def _run_router(args: argparse.Namespace) -> int:
+    from service.router import run_router
+
+    listen = args.listen or ([] if args.config else [DEFAULT_ENDPOINT])
+    try:
+        return run_router(listen, args.config)
+    except zenoh.ZError as exc:
+        print(f"router failed: {exc}", file=sys.stderr)
+        return 1
+
+
+def _run_client(args: argparse.Namespace) -> int:
+    connect = args.connect or ([] if args.config else [DEFAULT_ENDPOINT])
+    settings = SessionSettings(mode="client", connect=connect, config_path=args.config)
+    try:
+        session = open_session(settings)
+    except zenoh.ZError as exc:
+        print(f"cannot reach zenoh at {', '.join(connect) or args.config}: {exc}", file=sys.stderr)
+        return 2
+    with session:
+        if args.action == "watch":
+            return _watch(session, args)
+        return _command(ControlClient(session, args.cell), args)
+
+
+def _command(client: ControlClient, args: argparse.Namespace) -> int:
+    if args.action == "set-force":
+        reply = client.set_force(args.newtons)
+    elif args.action == "load-task":
+        reply = client.load_task(args.file.read_text())
+    else:
+        reply = client.call(args.action, timeout=args.timeout)
+    print(json.dumps(reply, default=str))
+    return 0 if reply.get("ok") else 1
+
+
+def _watch(session: zenoh.Session, args: argparse.Namespace) -> int:
+    deadline = None if args.duration is None else time.monotonic() + args.duration
+    with StateWatcher(session, args.cell, args.arm) as watcher:
+        try:
+            if args.count_only:
+                _sleep_until(deadline)
+            else:
+                _live_view(watcher, args, deadline)
+        except KeyboardInterrupt:
+            pass
+        streams = watcher.snapshot()
+        summary = {
+            "arms": {arm: stats.summary() for arm, stats in streams.items()},
+            "received": sum(s.received for s in streams.values()),
+            "daemon_alive": watcher.daemon_alive(),
+            "presence_events": len(watcher.presence_events),
+        }
+    print(json.dumps(summary))
+    return 0
+
+
+def _sleep_until(deadline: float | None) -> None:
+    while deadline is None or time.monotonic() < deadline:
+        time.sleep(0.1 if deadline is None else max(0.0, min(0.1, deadline - time.monotonic())))
+
+
+def _live_view(watcher: StateWatcher, args: argparse.Namespace, deadline: float | None) -> None:
+    from rich.live import Live
+
+    with Live(_render(watcher, args), refresh_per_second=10, transient=False) as live:
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.1)
+            live.update(_render(watcher, args))
+
+
+def _render(watcher: StateWatcher, args: argparse.Namespace) -> Any:
+    from rich.table import Table
+
+    alive = "[green]up[/]" if watcher.daemon_alive() else "[red]down[/]"
+    table = Table(title=f"forceplan {args.cell} — daemon {alive}")
+    for column in ("arm", "state", "F_d N", "F N", "|e_x| mm", "recv", "lost"):
+        table.add_column(column, justify="right")
+    for arm, stats in sorted(watcher.snapshot().items()):
+        table.add_row(arm, *_row(stats))
+    return table
+
+
+def _row(stats: StreamStats) -> list[str]:
+    latest = stats.latest
+    force = latest.get("force") or []
+    fz = f"{force[2]:.2f}" if len(force) >= 3 else "-"
+    fd = latest.get("force_desired")
+    error = latest.get("position_error") or []
+    e_mm = f"{1000.0 * sum(v * v for v in error) ** 0.5:.3f}" if error else "-"
+    fd_text = f"{fd:.2f}" if isinstance(fd, float | int) else "-"
+    return [
+        str(latest.get("state", "-")),
+        fd_text,
+        fz,
+        e_mm,
+        str(stats.received),
+        str(stats.missing),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="forceplan")
+    add_subcommands(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    result: int = args.run(args)
+    return result
+
+
+if __name__ == "__main__":
+    sys.exit(main())

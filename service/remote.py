@@ -1,0 +1,98 @@
+"""Serve a daemon's `ControlApi` over zenoh and publish its state.
+
+The daemon calls, on its loop thread, once its zenoh session is open::
+
+    remote = serve_control(api, loop, session, cell, arms=("left",), decimation=1)
+    ...
+    remote.publish("left", snapshot)   # every control step, see StateSnapshot
+    ...
+    remote.close()                     # or `with serve_control(...) as remote:`
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import zenoh
+
+from adapters.zenoh.commands import CommandServer
+from adapters.zenoh.liveliness import Presence
+from adapters.zenoh.schemas import LoadTask, SetForce, error_reply, ok_reply
+from adapters.zenoh.state import StatePublisher
+from service.control_api import CommandRejected, ControlApi
+
+
+def dispatch(api: ControlApi, name: str, request: object) -> bytes:
+    """Run one validated command on `api` (loop thread) and encode the reply."""
+    try:
+        if name == "status":
+            return ok_reply(status=api.status())
+        if name == "set_force" and isinstance(request, SetForce):
+            api.set_force(request.newtons)
+        elif name == "load_task" and isinstance(request, LoadTask):
+            api.load_task(request.toml)
+        elif name in _PLAIN:
+            getattr(api, _PLAIN[name])()
+        else:
+            return error_reply(f"command {name!r} has no handler", "internal")
+    except CommandRejected as exc:
+        return error_reply(f"{name} rejected: {exc.reason}", "rejected")
+    return ok_reply()
+
+
+_PLAIN = {
+    "start": "start_task",
+    "stop": "stop",
+    "pause": "pause",
+    "resume": "resume",
+    "tare": "tare",
+}
+
+
+class RemoteControl:
+    """The daemon's zenoh face: command server, liveliness tokens, one state stream per arm."""
+
+    def __init__(
+        self,
+        api: ControlApi,
+        loop: asyncio.AbstractEventLoop,
+        session: zenoh.Session,
+        cell: str,
+        arms: Sequence[str],
+        *,
+        decimation: int = 1,
+    ) -> None:
+        self.publishers = {
+            arm: StatePublisher(session, cell, arm, decimation=decimation) for arm in arms
+        }
+        self.commands = CommandServer(session, cell, lambda n, r: dispatch(api, n, r), loop)
+        self.presence = Presence(session, cell, arms)
+
+    def publish(self, arm: str, snapshot: Mapping[str, Any]) -> bool:
+        return self.publishers[arm].publish(snapshot)
+
+    def close(self) -> None:
+        self.presence.close()
+        self.commands.close()
+        for publisher in self.publishers.values():
+            publisher.close()
+
+    def __enter__(self) -> RemoteControl:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+def serve_control(
+    api: ControlApi,
+    loop: asyncio.AbstractEventLoop,
+    session: zenoh.Session,
+    cell: str,
+    arms: Sequence[str] = ("arm",),
+    *,
+    decimation: int = 1,
+) -> RemoteControl:
+    return RemoteControl(api, loop, session, cell, arms, decimation=decimation)
