@@ -175,6 +175,18 @@ def _classify_parse_failure(data: bytes) -> str:
     return "not_protobuf"
 
 
+def _as_other_message(cls: type[pb.EgmRobot | pb.EgmSensor], raw: bytes) -> str | None:
+    """On a parse failure: is this the other direction's message (by its mtype)?"""
+    other, mtype = (pb.EgmSensor(), _CORRECTION) if cls is pb.EgmRobot else (pb.EgmRobot(), _DATA)
+    try:
+        other.ParseFromString(raw)
+    except Exception:
+        return None
+    if other.header.HasField("mtype") and other.header.mtype == mtype:
+        return type(other).__name__
+    return None
+
+
 def _parse(cls: type[_M], data: bytes | bytearray | memoryview) -> _M:
     if not isinstance(data, bytes | bytearray | memoryview):
         raise EgmDecodeError("not_bytes", f"expected bytes, got {type(data).__name__}")
@@ -187,6 +199,9 @@ def _parse(cls: type[_M], data: bytes | bytearray | memoryview) -> _M:
     try:
         msg.ParseFromString(raw)
     except DecodeError as exc:
+        other = _as_other_message(cls, raw)
+        if other is not None:
+            raise EgmDecodeError("wrong_type", f"{other} sent to {cls.__name__}") from exc
         raise EgmDecodeError(
             _classify_parse_failure(raw), f"{cls.__name__} ({len(raw)} bytes): {exc}"
         ) from exc
@@ -407,7 +422,8 @@ def _vec(
         raise ValueError(
             f"{name}: expected shape ({n if n is not None else f'<={limit}'},), got {a.shape}"
         )
-    a = a * scale
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = a * scale
     if not np.isfinite(a).all():
         raise ValueError(f"{name}: non-finite value in {a.tolist()}")
     out: list[float] = a.tolist()
