@@ -1,0 +1,68 @@
+"""The paper's force law in the position reference (eq. 22–24), per task axis.
+
+    x_f = K_p e_F + K_i ∫ e_F dt,   e_F = F_d − F_e,   x_d = x_0 + R_task x_f
+
+The task frame is (t1, t2, z) with z = −n pointing into the surface, so a positive F_e,z means
+the robot presses, and a positive x_f,z moves the reference into the surface. Only the
+force-controlled axes (the selection, P(x) for a rigid plane) are integrated; the others keep
+x_f = 0, so the tangential integral cannot wind up (paper Prop. 1, case a).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+class ForceLaw:
+    """PI force law with a bound on |x_f| (anti-windup by back-calculation of the integral)."""
+
+    def __init__(
+        self,
+        kp: FloatArray,
+        ki: FloatArray,
+        axes: FloatArray,
+        max_correction: float,
+    ) -> None:
+        self.kp = np.asarray(kp, dtype=float)
+        self.ki = np.asarray(ki, dtype=float)
+        self.selection = np.asarray(axes, dtype=float)
+        self.max_correction = max_correction
+        self.integral = np.zeros(3)
+        self.correction = np.zeros(3)
+        self.saturated = False
+
+    def reset(self, correction: FloatArray | None = None, error: FloatArray | None = None) -> None:
+        """Start with x_f = `correction` (bumpless transfer): the integral absorbs what the
+        proportional term does not explain."""
+        target = np.zeros(3) if correction is None else np.asarray(correction, dtype=float)
+        e = np.zeros(3) if error is None else np.asarray(error, dtype=float)
+        target = self._clamp(self.selection * target)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            integral = np.where(self.ki > 0.0, (target - self.kp * e) / self.ki, 0.0)
+        self.integral = self.selection * integral
+        self.correction = target
+        self.saturated = False
+
+    def update(self, error: FloatArray, dt: float) -> FloatArray:
+        """One outer step with force error `error` (N, task frame) over `dt` seconds."""
+        e = self.selection * np.asarray(error, dtype=float)
+        integral = self.integral + e * dt
+        correction = self.kp * e + self.ki * integral
+        clamped = self._clamp(correction)
+        self.saturated = not np.allclose(clamped, correction)
+        if self.saturated:
+            # Back-calculate: keep the integral at the value that produces the bound.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                integral = np.where(self.ki > 0.0, (clamped - self.kp * e) / self.ki, 0.0)
+        self.integral = self.selection * integral
+        self.correction = clamped
+        return clamped.copy()
+
+    def _clamp(self, correction: FloatArray) -> FloatArray:
+        norm = float(np.linalg.norm(correction))
+        if norm <= self.max_correction:
+            return correction
+        return correction * (self.max_correction / norm)

@@ -1,0 +1,124 @@
+"""Task references: the nominal path x_0(t) on the surface and the desired force F_d(t).
+
+Both are staged sequences: each stage starts at its `start` time (task clock, s) and, for the
+relative primitives (hold, line, sinusoid), from where the previous stage left the reference.
+Evaluation returns value and time derivative (the derivative feeds speed feed-forward).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from service.config import (
+    CircleTrajectory,
+    ConstantForce,
+    ExponentialForce,
+    ForceProfile,
+    HoldTrajectory,
+    LineTrajectory,
+    Primitive,
+    RampForce,
+    SinusoidTrajectory,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+def _vec(values: Sequence[float]) -> FloatArray:
+    return np.asarray(values, dtype=float)
+
+
+def _smoothstep(u: float) -> tuple[float, float]:
+    """Quintic 0→1 with zero end velocity and acceleration; returns (s, ds/du)."""
+    u = min(max(u, 0.0), 1.0)
+    return u**3 * (10.0 - 15.0 * u + 6.0 * u * u), 30.0 * u * u * (1.0 - u) ** 2
+
+
+def _primitive(
+    stage: Primitive, origin: FloatArray, tau: float, normal: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    match stage:
+        case HoldTrajectory():
+            return origin.copy(), np.zeros(3)
+        case LineTrajectory(displacement=d, duration=duration):
+            s, ds = _smoothstep(tau / duration)
+            return origin + s * _vec(d), (ds / duration) * _vec(d)
+        case CircleTrajectory(center=c, radius=r, period=period, axis_1=a1):
+            e1 = _vec(a1) - float(np.dot(a1, normal)) * normal
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(normal, e1)
+            w = 2.0 * math.pi / period
+            position = _vec(c) + r * math.sin(w * tau) * e1 + r * math.cos(w * tau) * e2
+            velocity = r * w * (math.cos(w * tau) * e1 - math.sin(w * tau) * e2)
+            return position, velocity
+        case SinusoidTrajectory(direction=d, amplitude=a, omega=w):
+            direction = _vec(d) / np.linalg.norm(d)
+            position = origin + a * (1.0 - math.cos(w * tau)) * direction
+            return position, a * w * math.sin(w * tau) * direction
+    raise TypeError(f"unknown trajectory primitive {stage!r}")
+
+
+@dataclass(frozen=True)
+class PathSample:
+    position: FloatArray
+    velocity: FloatArray
+
+
+class Path:
+    """x_0(t): staged primitives, continuous across stages for relative primitives."""
+
+    def __init__(self, stages: Sequence[Primitive], origin: FloatArray, normal: FloatArray) -> None:
+        self._stages = list(stages)
+        self._normal = np.asarray(normal, dtype=float)
+        self._origins: list[FloatArray] = []
+        current = np.asarray(origin, dtype=float)
+        for index, stage in enumerate(self._stages):
+            self._origins.append(current)
+            if index + 1 < len(self._stages):
+                tau = self._stages[index + 1].start - stage.start
+                current = _primitive(stage, current, tau, self._normal)[0]
+
+    def __call__(self, t: float) -> PathSample:
+        index = 0
+        for i, stage in enumerate(self._stages):
+            if t >= stage.start:
+                index = i
+        stage = self._stages[index]
+        position, velocity = _primitive(
+            stage, self._origins[index], max(t - stage.start, 0.0), self._normal
+        )
+        return PathSample(position, velocity)
+
+
+def _force_stage(stage: ForceProfile, tau: float) -> tuple[float, float]:
+    match stage:
+        case ConstantForce(value=value):
+            return value, 0.0
+        case ExponentialForce(initial=f0, rise=rise, rate=rate):
+            decay = math.exp(-rate * tau)
+            return f0 + rise * (1.0 - decay), rise * rate * decay
+        case RampForce(initial=f0, slope=slope):
+            return f0 + slope * tau, slope
+    raise TypeError(f"unknown force profile {stage!r}")
+
+
+class ForceSchedule:
+    """F_d(t) along the contact normal, N, from staged profiles; returns (value, rate)."""
+
+    def __init__(self, stages: Sequence[ForceProfile]) -> None:
+        self._stages = list(stages)
+        self.override: float | None = None
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        if self.override is not None:
+            return self.override, 0.0
+        active = self._stages[0]
+        for stage in self._stages:
+            if t >= stage.start:
+                active = stage
+        return _force_stage(active, max(t - active.start, 0.0))
