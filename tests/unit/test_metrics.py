@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,8 @@ from service.metrics import (
     index,
     metrics_json,
 )
-from service.telemetry import CycleRecord, CycleTable
+from service.report import print_report, report
+from service.telemetry import CycleRecord, CycleTable, Recorder
 
 
 def test_index_hand_computed() -> None:
@@ -178,3 +180,43 @@ def test_comparison_table_verdicts() -> None:
     assert lines["e"].split("│")[-2].strip() == "ours" and "0.9040" in lines["e"]
     assert "ours 1/3" in lines["e_fz"] and "1.8679" in lines["e_fz"]
     assert "no paper value" in lines["e_other"]
+
+
+def test_report_end_to_end(tmp_path: Path) -> None:
+    table, pos_err, _ = synthetic_exp1(n=200)
+    path = tmp_path / "run.mcap"
+    meta = {"experiment": "exp1", "outer_rate_hz": 25.0, "metrics_window": [3.0, 7.0]}
+    with Recorder(path, meta=meta) as rec:
+        for k in range(len(table)):
+            rec.write_cycle(
+                CycleRecord(
+                    t=float(table.t[k]),
+                    arm="rob1",
+                    state=str(table.state[k]),
+                    q=table.q[k].tolist(),
+                    q_d=table.q_d[k].tolist(),
+                    x=table.x[k].tolist(),
+                    x_0=table.x_0[k].tolist(),
+                    x_d=table.x_d[k].tolist(),
+                    f=table.f[k].tolist(),
+                    f_d=table.f_d[k].tolist(),
+                    e_f=table.e_f[k].tolist(),
+                    x_f=table.x_f[k].tolist(),
+                    outer=bool(table.outer[k]),
+                    latency_s=0.001,
+                )
+            )
+    result = report(path, tmp_path / "out")
+    assert result.experiment == "exp1" and result.arm == "rob1"
+    assert [ix.error for ix in result.indexes] == ["e", "e_fz"]
+    sel = (table.t >= 3.0) & (table.t <= 7.0)
+    assert result.indexes[0].linf == pytest.approx(np.max(pos_err[sel]))
+    doc = json.loads(result.metrics_path.read_text())
+    assert doc["experiment"] == "exp1" and doc["outer_rate_hz"] == 25.0
+    assert doc["indexes"][0]["rmse"] == pytest.approx(result.indexes[0].rmse)
+    assert len(result.plots) == 4
+    for p in result.plots:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    console = Console(width=200, record=True, color_system=None)
+    print_report(result, console)
+    assert "0.9040" in console.export_text()
