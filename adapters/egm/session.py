@@ -34,7 +34,6 @@ drift); a datagram's age is ``offset - min_offset``.
 from __future__ import annotations
 
 import logging
-import math
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Final
@@ -205,7 +204,7 @@ class _DropLog:
 
 
 def _ms_since(start: float, now: float) -> int:
-    return max(0, math.floor((now - start) * 1000.0)) % _U32
+    return max(0, round((now - start) * 1000.0)) % _U32
 
 
 # --------------------------------------------------------------------------- sensor side
