@@ -375,7 +375,7 @@ class ArmKinematics:
                 joints); clamped into the joint limits first.
             position_tol: m, converged when the TCP is closer than this to the target...
             rotation_tol: rad, ...and its rotation error is below this.
-            max_iterations: iteration budget (each iteration costs ~15 us).
+            max_iterations: iteration budget (one iteration costs ~25 us).
             max_step: rad, bound on the largest joint change of one iteration (keeps the
                 iterate on the seed's branch).
 
@@ -457,7 +457,8 @@ class ArmKinematics:
         q_out = _as_float_array(best_q).copy()
 
         # Not converged: say why, looking at the best iterate.
-        jac_b = self.jacobian(q_out)  # also runs FK at q_out (for _elbow_angle)
+        pin.forwardKinematics(model, data, q_out)  # for _elbow_angle
+        jac_b = self.jacobian(q_out)
         sigma_min = float(self._singular_values(jac_b)[-1])
         elbow = self._elbow_angle(target)
         if self._elbow_singular(elbow) or sigma_min < self.singular_sigma_min:
