@@ -1,0 +1,130 @@
+"""Commands, watch and liveliness through a router, service in its own process."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from adapters.zenoh import keys
+from adapters.zenoh.config import SessionSettings, open_session
+from adapters.zenoh.schemas import decode_reply
+from service.client import ControlClient, StateWatcher
+from tests.integration.zenoh_procs import ROOT, free_port, last_json, spawn, stop
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture
+def router() -> Iterator[str]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = spawn(["service.cli_zenoh", "router", "--listen", endpoint])
+    yield endpoint
+    stop(proc)
+
+
+def _service(endpoint: str, *extra: str) -> subprocess.Popen[str]:
+    return spawn(["bench.bench_zenoh_service", "--connect", endpoint, *extra])
+
+
+def _wait(predicate: object, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if callable(predicate) and predicate():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def test_commands_round_trip_and_refusals(router: str) -> None:
+    service = _service(router, "--rate", "0")
+    try:
+        with open_session(SessionSettings(connect=[router])) as session:
+            client = ControlClient(session, "cell1")
+            assert client.status()["status"]["state"] == "idle"
+            assert client.call("start") == {"ok": True, "v": 1}
+            again = client.call("start")
+            assert again["ok"] is False and again["code"] == "rejected"
+            assert "cannot start while track" in again["error"]
+            too_much = client.set_force(80.0)
+            assert too_much["code"] == "rejected" and "force limit" in too_much["error"]
+            assert client.set_force(12.5)["ok"] is True
+
+            unknown = client.call("explode")
+            assert unknown["ok"] is False and "unknown command 'explode'" in unknown["error"]
+            extra = client.call("set_force", {"newtons": 1.0, "ramp": 2})
+            assert extra["ok"] is False and "ramp" in extra["error"]
+            wrong = client.call("set_force", {"newtons": "lots"})
+            assert wrong["ok"] is False and "newtons" in wrong["error"]
+            key = keys.command_key("cell1", "tare")
+            replies = list(session.get(key, payload=b"\xc1\xff", timeout=2.0))
+            assert replies and replies[0].ok is not None, "malformed msgpack got no reply"
+            assert "not msgpack" in decode_reply(replies[0].ok.payload.to_bytes())["error"]
+
+            status = client.status()["status"]
+            assert status["calls"] == [["start_task", None], ["set_force", 12.5]]
+            assert status["force_desired"] == 12.5
+    finally:
+        out = stop(service)
+    assert last_json(out)["calls"] == [["start_task", None], ["set_force", 12.5]]
+
+
+def test_cli_client_commands(router: str) -> None:
+    service = _service(router, "--rate", "0")
+    base = [sys.executable, "-m", "service.cli_zenoh", "client", "--connect", router]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    try:
+        ok = subprocess.run([*base, "set-force", "7"], cwd=ROOT, env=env, capture_output=True,
+                            text=True, timeout=60)  # fmt: skip
+        assert ok.returncode == 0, ok.stderr
+        assert json.loads(ok.stdout) == {"ok": True, "v": 1}
+        refused = subprocess.run([*base, "resume"], cwd=ROOT, env=env, capture_output=True,
+                                 text=True, timeout=60)  # fmt: skip
+        assert refused.returncode == 1
+        assert "not paused" in json.loads(refused.stdout)["error"]
+    finally:
+        stop(service)
+
+
+def test_killed_service_token_disappears_within_2s(router: str) -> None:
+    with (
+        open_session(SessionSettings(connect=[router])) as session,
+        StateWatcher(session, "cell1") as watcher,
+    ):
+        service = _service(router, "--rate", "50")
+        try:
+            assert _wait(watcher.daemon_alive, 10.0), "daemon token never seen"
+            service.send_signal(signal.SIGKILL)
+            killed_at = time.monotonic()
+            gone = _wait(lambda: not watcher.daemon_alive(), 5.0)
+            elapsed = time.monotonic() - killed_at
+        finally:
+            stop(service)
+        print(f"token gone {elapsed * 1000:.0f} ms after SIGKILL")
+        assert gone and elapsed < 2.0
+
+
+def test_watch_receives_states_at_250hz(router: str) -> None:
+    service = _service(router, "--rate", "250")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    try:
+        watch = subprocess.run(
+            [sys.executable, "-m", "service.cli_zenoh", "client", "--connect", router,
+             "watch", "--duration", "5", "--count-only"],
+            cwd=ROOT, env=env, capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+    finally:
+        stop(service)
+    assert watch.returncode == 0, watch.stderr
+    summary = json.loads(watch.stdout.strip().splitlines()[-1])
+    arm = summary["arms"]["rob1"]
+    print(summary)
+    assert summary["daemon_alive"] is True
+    assert arm["received"] > 0.8 * 5 * 250  # generous: 2 shared cores
+    assert arm["ratio"] >= 0.99 and arm["bad"] == 0
