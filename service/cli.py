@@ -28,7 +28,7 @@ def _run(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace, rest: list[str]) -> int:
     from sim_robot.cli import main as sim_main
 
-    return sim_main(rest)
+    return int(sim_main(rest))
 
 
 def _demo(args: argparse.Namespace) -> int:

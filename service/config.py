@@ -191,9 +191,7 @@ class RampForce(_Strict):
     slope: float
 
 
-ForceProfile = Annotated[
-    ConstantForce | ExponentialForce | RampForce, Field(discriminator="kind")
-]
+ForceProfile = Annotated[ConstantForce | ExponentialForce | RampForce, Field(discriminator="kind")]
 
 
 class ApproachConfig(_Strict):

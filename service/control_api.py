@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 
-class CommandRejected(Exception):
+class CommandRejected(Exception):  # noqa: N818 (a refusal, not an error)
     """A command was refused; `reason` says why in words an operator understands."""
 
     def __init__(self, reason: str) -> None:

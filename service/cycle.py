@@ -236,7 +236,9 @@ class ArmController:
                 # F_e of the paper is the force the robot applies: minus the reaction.
                 self._force_task = self.R_task.T @ (-env_world)
                 self._last_force_t = t
-        stale = self._last_force_t is None or t - self._last_force_t > self.config.safety.force_timeout
+        stale = (
+            self._last_force_t is None or t - self._last_force_t > self.config.safety.force_timeout
+        )
         if stale and self.supervisor.state in IN_CONTACT:
             self._fault("force signal lost or stale", t)
 
@@ -348,9 +350,7 @@ class ArmController:
             # Bumpless: the law starts with x_f equal to where the reference already is.
             depth = float((self._start_point - self.x_d) @ self.normal)
             self.law.reset(np.array([0.0, 0.0, depth]))
-            self.supervisor.go(
-                State.CONTACT, f"contact detected at {self.normal_force:.2f} N", t
-            )
+            self.supervisor.go(State.CONTACT, f"contact detected at {self.normal_force:.2f} N", t)
             return self._start_point, self.x_d
         if travel > approach.clearance + approach.max_travel:
             self._fault(f"no contact after {travel * 1000:.0f} mm of descent", t)
@@ -436,7 +436,9 @@ class ArmController:
             return
         self._ik_failures = 0
         self.q_d = result.q
-        self._qd_ff = self._joint_speeds(result.q) if self.config.controller.speed_feedforward else None
+        self._qd_ff = (
+            self._joint_speeds(result.q) if self.config.controller.speed_feedforward else None
+        )
 
     def _joint_speeds(self, q: FloatArray) -> FloatArray | None:
         if not np.any(self._xd_ff):
@@ -447,7 +449,7 @@ class ArmController:
             speeds = np.linalg.solve(jacobian, twist)
         except np.linalg.LinAlgError:
             return None
-        return speeds if bool(np.all(np.isfinite(speeds))) else None
+        return np.asarray(speeds, dtype=float) if bool(np.all(np.isfinite(speeds))) else None
 
     def _count(self, what: str) -> None:
         self.counters[what] = self.counters.get(what, 0) + 1
@@ -457,4 +459,3 @@ def _quaternion(R: FloatArray) -> FloatArray:
     quat = pin.Quaternion(R)
     quat.normalize()
     return np.array([quat.w, quat.x, quat.y, quat.z])
-

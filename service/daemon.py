@@ -131,7 +131,9 @@ class Daemon:
     def tare(self) -> None:
         for name, c in self.controllers.items():
             if c.supervisor.state in IN_CONTACT or c.supervisor.state is State.RETRACT:
-                raise CommandRejected(f"{name} may be in contact ({c.supervisor.state}): not taring")
+                raise CommandRejected(
+                    f"{name} may be in contact ({c.supervisor.state}): not taring"
+                )
         for c in self.controllers.values():
             c.request_tare()
 
@@ -209,7 +211,10 @@ class Daemon:
                 if not have_feedback:
                     return
             feedbacks = await asyncio.gather(
-                *(link.next_feedback(timeout if have_feedback else 0.25) for link in self.links.values())
+                *(
+                    link.next_feedback(timeout if have_feedback else 0.25)
+                    for link in self.links.values()
+                )
             )
             received = time.perf_counter()
             if any(fb is None for fb in feedbacks):

@@ -98,12 +98,20 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
     with open(out_dir / "daemon.log", "w") as daemon_log, open(out_dir / "sim.log", "w") as sim_log:
         try:
             daemon = subprocess.Popen(
-                daemon_cmd, stdout=subprocess.PIPE, stderr=daemon_log, text=True, env=env,
+                daemon_cmd,
+                stdout=subprocess.PIPE,
+                stderr=daemon_log,
+                text=True,
+                env=env,
                 cwd=REPO_ROOT,
             )
             _wait_ready(daemon, "the daemon", out_dir / "daemon.log")
             sim = subprocess.Popen(
-                sim_cmd, stdout=subprocess.PIPE, stderr=sim_log, text=True, env=env,
+                sim_cmd,
+                stdout=subprocess.PIPE,
+                stderr=sim_log,
+                text=True,
+                env=env,
                 cwd=REPO_ROOT,
             )
             _wait_ready(sim, "the sim", out_dir / "sim.log")
@@ -135,9 +143,7 @@ def _forward(stream: IO[str] | None, sink: IO[str]) -> None:
     threading.Thread(target=pump, daemon=True).start()
 
 
-def _follow(
-    daemon: subprocess.Popen[str], sim: subprocess.Popen[str], console: Console
-) -> int:
+def _follow(daemon: subprocess.Popen[str], sim: subprocess.Popen[str], console: Console) -> int:
     assert daemon.stdout is not None
     columns = (
         TextColumn("{task.description}"),

@@ -1,0 +1,127 @@
+"""The arm cycle against an in-memory robot: phases, force tracking and safety reactions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from adapters.egm.messages import MotorState
+from service.config import ExperimentConfig, load_experiment
+from service.cycle import ArmController
+from service.supervisor import State
+
+from .fake_robot import FakeRobot
+
+CONFIG = Path(__file__).resolve().parents[2] / "configs" / "exp1_rigid_circle.toml"
+
+
+def _config(duration: float = 8.0) -> ExperimentConfig:
+    config = load_experiment(CONFIG)
+    task = config.task.model_copy(update={"duration": duration})
+    return config.model_copy(update={"task": task})
+
+
+def _robot(config: ExperimentConfig, **kwargs: object) -> FakeRobot:
+    controller = ArmController(config, "rob1")
+    start = controller.path(0.0).position + controller.normal * 0.03
+    seed = np.radians([-11.6, 21.2, 31.6, 50.9, 60.4, 132.9])
+    solution = controller.kinematics.ik(pin.SE3(controller.R_task, start), seed)
+    assert solution.ok
+    return FakeRobot(controller, solution.q, **kwargs)  # type: ignore[arg-type]
+
+
+def _states(robot: FakeRobot) -> list[tuple[State, State]]:
+    return [(t.source, t.target) for t in robot.controller.supervisor.take_transitions()]
+
+
+def test_full_task_goes_through_every_phase_and_tracks_force() -> None:
+    robot = _robot(_config(), bias=np.array([1.5, -0.8, 2.0, 0.05, -0.02, 0.01]))
+    outputs = robot.run(30.0)
+    assert _states(robot) == [
+        (State.IDLE, State.APPROACH),
+        (State.APPROACH, State.CONTACT),
+        (State.CONTACT, State.TRACK),
+        (State.TRACK, State.RETRACT),
+        (State.RETRACT, State.DONE),
+    ]
+    track = [o for o in outputs if o.state is State.TRACK]
+    assert 1500 < len(track) < 2100  # 8 s of task at 250 Hz
+    late = [o for o in track if o.t > track[0].t + 4.0]
+    force_error = np.array([o.e_f[2] for o in late])
+    assert np.max(np.abs(force_error)) < 0.5  # the bias was tared away
+    position_error = np.array([np.linalg.norm(o.x - o.x_0) for o in late])
+    assert np.max(position_error) < 1.0e-3
+    # After the retract the tool is off the surface and the force is gone.
+    assert np.linalg.norm(robot.contact_force_world()) == 0.0
+    assert abs(outputs[-1].f[2]) < 0.2
+
+
+def test_force_law_holds_the_outer_rate() -> None:
+    robot = _robot(_config())
+    outputs = robot.run(2.0)
+    outer = [o.outer for o in outputs]
+    assert sum(outer) == len(outer) // 10  # 25 Hz of 250 Hz
+    changes = [
+        i
+        for i in range(1, len(outputs))
+        if not np.array_equal(outputs[i].joints, outputs[i - 1].joints)
+    ]
+    assert all(outputs[i].outer for i in changes)  # the target is held between outer steps
+
+
+def test_force_above_the_limit_retracts_then_faults() -> None:
+    robot = _robot(_config(duration=20.0))
+    robot.run(12.0)
+    assert robot.controller.supervisor.state is State.TRACK
+    robot.controller.forces.override = 80.0  # beyond max_force = 40 N
+    robot.run(6.0)
+    transitions = _states(robot)
+    assert (State.TRACK, State.RETRACT) in transitions
+    assert transitions[-1] == (State.RETRACT, State.FAULT)
+    assert "above the 40 N limit" in (robot.controller.supervisor.fault_reason or "")
+    assert np.linalg.norm(robot.contact_force_world()) == 0.0
+
+
+def test_lost_force_signal_in_contact_retracts_and_faults() -> None:
+    robot = _robot(_config(duration=20.0))
+    robot.run(12.0)
+    robot.force_valid = False
+    robot.run(5.0)
+    assert robot.controller.supervisor.state is State.FAULT
+    assert "force signal" in (robot.controller.supervisor.fault_reason or "")
+    assert robot.controller.counters["force_missing"] > 0
+
+
+def test_no_surface_means_fault_after_the_allowed_travel() -> None:
+    robot = _robot(_config())
+    robot.surface_present = False
+    robot.run(40.0)
+    assert robot.controller.supervisor.state is State.FAULT
+    assert "no contact" in (robot.controller.supervisor.fault_reason or "")
+
+
+def test_motors_off_faults_without_moving_the_target() -> None:
+    robot = _robot(_config(duration=20.0))
+    robot.run(12.0)
+    robot.motor_state = MotorState.OFF
+    before = robot.controller.step(robot.feedback()).joints
+    outputs = robot.run(1.0)
+    assert robot.controller.supervisor.state is State.FAULT
+    assert all(np.allclose(o.joints, outputs[0].joints) for o in outputs)
+    assert np.linalg.norm(outputs[0].joints - before) < 1e-3
+
+
+def test_pause_freezes_the_task_clock() -> None:
+    robot = _robot(_config(duration=20.0))
+    robot.run(12.0)
+    controller = robot.controller
+    before = controller.task_time
+    controller.set_paused(True)
+    robot.run(2.0)
+    assert controller.task_time == pytest.approx(before, abs=0.05)
+    controller.set_paused(False)
+    robot.run(1.0)
+    assert controller.task_time == pytest.approx(before + 1.0, abs=0.1)

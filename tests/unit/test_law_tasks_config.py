@@ -1,0 +1,164 @@
+"""The force law, the task references and the config validation, with hand numbers."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.config import ConfigError, load_experiment, parse_experiment
+from service.law import ForceLaw
+from service.supervisor import State, Supervisor
+from service.tasks import ForceSchedule
+from service.tasks import Path as TaskPath
+
+CONFIG = Path(__file__).resolve().parents[2] / "configs" / "exp1_rigid_circle.toml"
+NORMAL = np.array([0.0, -math.sin(math.radians(43.5)), math.cos(math.radians(43.5))])
+
+
+def _law(kp: float = 2e-7, ki: float = 3e-5, bound: float = 0.005) -> ForceLaw:
+    return ForceLaw(np.full(3, kp), np.full(3, ki), np.array([0.0, 0.0, 1.0]), bound)
+
+
+def test_law_is_p_plus_i_on_the_selected_axis_only() -> None:
+    law = _law()
+    e = np.array([3.0, -2.0, 4.0])
+    x_f = law.update(e, 0.04)
+    assert x_f[:2] == pytest.approx([0.0, 0.0])
+    assert x_f[2] == pytest.approx(2e-7 * 4.0 + 3e-5 * 4.0 * 0.04)
+    x_f = law.update(e, 0.04)
+    assert x_f[2] == pytest.approx(2e-7 * 4.0 + 3e-5 * 4.0 * 0.08)
+
+
+def test_law_bound_stops_the_integral_winding_up() -> None:
+    law = _law(bound=1e-3)
+    for _ in range(1000):
+        x_f = law.update(np.array([0.0, 0.0, 100.0]), 0.04)
+    assert np.linalg.norm(x_f) == pytest.approx(1e-3)
+    assert law.saturated
+    # One step of opposite error leaves saturation at once (no stored windup).
+    x_f = law.update(np.array([0.0, 0.0, -10.0]), 0.04)
+    assert x_f[2] < 1e-3 - 3e-5 * 10.0 * 0.04 * 0.9
+
+
+def test_law_reset_is_bumpless() -> None:
+    law = _law()
+    law.reset(np.array([0.0, 0.0, 4e-4]), np.array([0.0, 0.0, 2.0]))
+    assert law.correction[2] == pytest.approx(4e-4)
+    x_f = law.update(np.array([0.0, 0.0, 2.0]), 0.0)
+    assert x_f[2] == pytest.approx(4e-4)
+
+
+def test_discrete_law_on_a_spring_matches_eq_37() -> None:
+    # x = x_f exactly (ideal robot), F = k_f x: the error decays at k_i k_f / (1 + k_p k_f).
+    kp, ki, kf, dt = 1e-4, 5e-4, 2000.0, 0.004
+    law = _law(kp, ki, bound=1.0)
+    f_d, x = 10.0, 0.0
+    errors = []
+    for _ in range(1000):
+        e = f_d - kf * x
+        errors.append(e)
+        # Solve the algebraic loop of the P term as the continuous model does.
+        x = float(law.update(np.array([0.0, 0.0, e]), dt)[2])
+    rate = -np.polyfit(np.arange(200, 600) * dt, np.log(errors[200:600]), 1)[0]
+    assert rate == pytest.approx(ki * kf / (1 + kp * kf), rel=0.1)
+
+
+def test_circle_matches_the_paper_parametrisation() -> None:
+    config = load_experiment(CONFIG)
+    path = TaskPath(config.task.trajectory, np.zeros(3), NORMAL)
+    c, r, phi = np.array([0.9, 0.0, 0.5]), 0.04, math.radians(43.5)
+    for t in (0.0, 7.0, 15.0, 33.0):  # t = 0 is the paper's start point (0, r cos φ, r sin φ)
+        w = 2 * math.pi * t / 60.0
+        paper = c + np.array(
+            [r * math.sin(w), r * math.cos(phi) * math.cos(w), r * math.sin(phi) * math.cos(w)]
+        )
+        assert path(t).position == pytest.approx(paper, abs=1e-12)
+        # On the plane.
+        assert float((path(t).position - c) @ NORMAL) == pytest.approx(0.0, abs=1e-12)
+    for t in (7.0, 15.0, 33.0):
+        h = 1e-6
+        numeric = (path(t + h).position - path(t - h).position) / (2 * h)
+        assert path(t).velocity == pytest.approx(numeric, abs=1e-8)
+
+
+def test_force_profiles_and_stages() -> None:
+    config = load_experiment(CONFIG)
+    forces = ForceSchedule(config.task.force)
+    assert forces(0.0) == pytest.approx((1.0, 0.9))
+    assert forces(10.0)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.0)))
+    text = CONFIG.read_text().replace(
+        "[task.approach]",
+        '[[task.force]]\nkind = "ramp"\nstart = 20.0\ninitial = -4.0\nslope = -0.4\n\n[task.approach]',
+    )
+    staged = ForceSchedule(parse_experiment(text).task.force)
+    assert staged(19.9)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.99)))
+    assert staged(30.0) == pytest.approx((-8.0, -0.4))
+    staged.override = 12.0
+    assert staged(30.0) == (12.0, 0.0)
+
+
+def test_line_and_hold_stages_continue_from_each_other() -> None:
+    text = CONFIG.read_text()
+    text = text.replace(
+        "[[task.force]]",
+        '[[task.trajectory]]\nkind = "line"\nstart = 10.0\ndisplacement = [0.0, 0.0, 0.1]\n'
+        'duration = 5.0\n\n[[task.trajectory]]\nkind = "hold"\nstart = 20.0\n\n[[task.force]]',
+        1,
+    )
+    config = parse_experiment(text)
+    path = TaskPath(config.task.trajectory, np.zeros(3), NORMAL)
+    at_ten = path(10.0).position
+    assert path(12.5).position == pytest.approx(at_ten + [0, 0, 0.05])
+    assert path(25.0).position == pytest.approx(at_ten + [0, 0, 0.1])
+    assert path(25.0).velocity == pytest.approx(np.zeros(3))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("outer_rate_hz = 25.0", "outer_rate_hz = 30.0", "controller.outer_rate_hz"),
+        ("kp = 2.0e-7", "kp = -1.0", "controller.kp"),
+        ("normal = [0.0, -0.688355, 0.725374]", "normal = [0.0, 0.0, 2.0]", "cell.surface.normal"),
+        ("radius = 0.040", "radius = -0.04", "task.trajectory.0.circle.radius"),
+        ('kind = "exponential"', 'kind = "banana"', "task.force.0"),
+        ("max_force = 40.0", "max_force = 40.0\nmax_forse = 3", "safety.max_forse"),
+        ("egm_port = 6511", 'egm_port = "x"', "cell.arms.0.egm_port"),
+    ],
+)
+def test_broken_config_names_the_field(old: str, new: str, field: str) -> None:
+    text = CONFIG.read_text()
+    assert old in text
+    with pytest.raises(ConfigError) as info:
+        parse_experiment(text.replace(old, new, 1))
+    assert field in str(info.value)
+
+
+def test_unreadable_or_non_toml_config_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_experiment(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[cell\nname=")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_experiment(bad)
+
+
+def test_supervisor_rate_limits_and_checks_workspace() -> None:
+    config = load_experiment(CONFIG)
+    sup = Supervisor("rob1", config.safety)
+    here = np.array([0.9, 0.0, 0.5])
+    limited = sup.limit_step(here, here + [0.01, 0.0, 0.0], 0.04)
+    assert np.linalg.norm(limited - here) == pytest.approx(0.002)  # max_reference_step
+    slow = sup.limit_step(here, here + [0.01, 0.0, 0.0], 0.004)
+    assert np.linalg.norm(slow - here) == pytest.approx(0.1 * 0.004)  # max speed · dt
+    assert sup.outside_workspace(here) is None
+    assert "outside the workspace" in (sup.outside_workspace(np.array([3.0, 0, 0.5])) or "")
+    sup.go(State.APPROACH, "start", 1.0)
+    sup.go(State.FAULT, "boom", 2.0)
+    assert [(t.source, t.target, t.reason) for t in sup.take_transitions()] == [
+        (State.IDLE, State.APPROACH, "start"),
+        (State.APPROACH, State.FAULT, "boom"),
+    ]
+    assert sup.fault_reason == "boom"
