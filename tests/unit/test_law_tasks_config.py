@@ -91,7 +91,8 @@ def test_force_profiles_and_stages() -> None:
     assert forces(10.0)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.0)))
     text = CONFIG.read_text().replace(
         "[task.approach]",
-        '[[task.force]]\nkind = "ramp"\nstart = 20.0\ninitial = -4.0\nslope = -0.4\n\n[task.approach]',
+        '[[task.force]]\nkind = "ramp"\nstart = 20.0\ninitial = -4.0\nslope = -0.4\n\n'
+        "[task.approach]",
     )
     staged = ForceSchedule(parse_experiment(text).task.force)
     assert staged(19.9)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.99)))
@@ -111,8 +112,8 @@ def test_line_and_hold_stages_continue_from_each_other() -> None:
     config = parse_experiment(text)
     path = TaskPath(config.task.trajectory, np.zeros(3), NORMAL)
     at_ten = path(10.0).position
-    assert path(12.5).position == pytest.approx(at_ten + [0, 0, 0.05])
-    assert path(25.0).position == pytest.approx(at_ten + [0, 0, 0.1])
+    assert path(12.5).position == pytest.approx(at_ten + np.array([0, 0, 0.05]))
+    assert path(25.0).position == pytest.approx(at_ten + np.array([0, 0, 0.1]))
     assert path(25.0).velocity == pytest.approx(np.zeros(3))
 
 
@@ -149,9 +150,9 @@ def test_supervisor_rate_limits_and_checks_workspace() -> None:
     config = load_experiment(CONFIG)
     sup = Supervisor("rob1", config.safety)
     here = np.array([0.9, 0.0, 0.5])
-    limited = sup.limit_step(here, here + [0.01, 0.0, 0.0], 0.04)
+    limited = sup.limit_step(here, here + np.array([0.01, 0.0, 0.0]), 0.04)
     assert np.linalg.norm(limited - here) == pytest.approx(0.002)  # max_reference_step
-    slow = sup.limit_step(here, here + [0.01, 0.0, 0.0], 0.004)
+    slow = sup.limit_step(here, here + np.array([0.01, 0.0, 0.0]), 0.004)
     assert np.linalg.norm(slow - here) == pytest.approx(0.1 * 0.004)  # max speed · dt
     assert sup.outside_workspace(here) is None
     assert "outside the workspace" in (sup.outside_workspace(np.array([3.0, 0, 0.5])) or "")
