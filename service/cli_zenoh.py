@@ -49,6 +49,13 @@ def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentPars
     router.add_argument(
         "--config", help="zenoh json5 router config (e.g. deploy/zenoh-router.json5)"
     )
+    router.add_argument(
+        "--cfg",
+        action="append",
+        default=[],
+        metavar="KEY:JSON",
+        help="insert a value over the config, as zenohd --cfg (e.g. 'transport/link/tls:{...}')",
+    )
     router.set_defaults(run=_run_router)
 
 
@@ -56,8 +63,19 @@ def _run_router(args: argparse.Namespace) -> int:
     from service.router import run_router
 
     listen = args.listen or ([] if args.config else [DEFAULT_ENDPOINT])
+    overrides: dict[str, object] = {}
+    for item in args.cfg:
+        key, sep, value = item.partition(":")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError as exc:
+            print(f"--cfg {item!r}: expected KEY:JSON ({exc})", file=sys.stderr)
+            return 2
+        if not sep or not key:
+            print(f"--cfg {item!r}: expected KEY:JSON", file=sys.stderr)
+            return 2
     try:
-        return run_router(listen, args.config)
+        return run_router(listen, args.config, overrides)
     except zenoh.ZError as exc:
         print(f"router failed: {exc}", file=sys.stderr)
         return 1
