@@ -1,0 +1,225 @@
+"""One arm of the cell: plant + sealed servo + EGM motion layer + tool contact + F/T sensor."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from sim_robot.config import ArmConfig, CellConfig, SimArmConfig, SimConfig
+from sim_robot.contact import PlaneContact
+from sim_robot.ftsensor import FtSensor
+from sim_robot.ik import DlsIk
+from sim_robot.motion import Command, Mci, MotionLayer
+from sim_robot.motors import DriveParams
+from sim_robot.plant import GRAVITY, Plant, build_model, rpy_to_matrix
+from sim_robot.servo import JointServo
+from sim_robot.supervision import Supervisor
+
+F64 = NDArray[np.float64]
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _cross(a: F64, b: F64) -> F64:
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+@dataclass(frozen=True)
+class ArmFeedback:
+    """One cycle's state of an arm, SI, poses in the motion layer's `pose_frame`."""
+
+    joints: F64
+    joint_speeds: F64
+    tcp_position: F64
+    tcp_quaternion: F64  # [w, x, y, z]
+    planned_joints: F64
+    planned_position: F64
+    planned_quaternion: F64
+    measured_force: F64  # F/T reading, tool0 frame (environment on tool)
+    motors_on: bool
+    mci: Mci
+    collision: bool
+    converged: bool
+
+
+class Arm:
+    def __init__(
+        self,
+        urdf: str,
+        cell: CellConfig,
+        arm_cfg: ArmConfig,
+        sim: SimConfig,
+        sim_arm: SimArmConfig,
+        rng: np.random.Generator,
+        drive: DriveParams | None = None,
+    ) -> None:
+        self.name = arm_cfg.name
+        self.dt = 1.0 / sim.physics_hz
+        self.drive = drive or DriveParams()
+        self.base = pin.SE3(rpy_to_matrix(arm_cfg.base_rpy), np.array(arm_cfg.base_xyz))
+        model = build_model(urdf, cell.tool, self.base.rotation)
+        self.model = model
+        self.plant = Plant(model, self.drive, self.dt, np.array(sim_arm.initial_joints))
+        self.servo = JointServo(model, self.drive, self.dt)
+        self.fid0 = model.getFrameId("tool0")
+        self.fid_tcp = model.getFrameId("tcp")
+        frame_to_base = (
+            pin.SE3.Identity() if sim.motion.pose_frame == "base" else self.base.inverse()
+        )
+        self.frame_to_base = frame_to_base
+        self.ik = DlsIk(model, "tcp", sim.motion.ik_max_iter, sim.motion.ik_tol_m)
+        self.motion = MotionLayer(
+            sim.motion,
+            self.dt,
+            self.plant.lower,
+            self.plant.upper,
+            self.plant.vmax,
+            self.plant.q,
+            self.ik,
+            frame_to_base,
+        )
+        self.supervisor = Supervisor(
+            sim.supervision, self.plant.lower, self.plant.upper, self.plant.vmax
+        )
+        self.contact: PlaneContact | None = None
+        if cell.surface is not None and sim.contact.kind != "none":
+            inv = self.base.inverse()
+            self.contact = PlaneContact(
+                inv.act(np.array(cell.surface.point)),
+                inv.rotation @ np.array(cell.surface.normal),
+                sim.contact,
+                cell.tool.tip_radius,
+            )
+        self.sensor = FtSensor(sim.ft, self.dt, rng)
+        tool = cell.tool
+        r_tcp = rpy_to_matrix(tool.tcp_rpy)
+        self._tcp_xyz = np.array(tool.tcp_xyz)
+        self._z_tool_local = r_tcp[:, 2].copy()
+        self._grav_b = self.base.rotation.T @ GRAVITY
+        self._mass = tool.mass
+        self._com = np.array(tool.com_xyz)
+        self._gw = np.vstack([np.eye(3), _skew(self._com)])  # gravity wrench map (tool0)
+        self.tau_ext = np.zeros(6)
+        self.contact_force = np.zeros(3)  # on the tool, base frame
+        self.in_contact = False
+        self.motors_on = True
+        self.collision = False
+        self.stop_reason = ""
+        self.stopped = False
+        self.max_contact_force = 0.0
+
+    # --------------------------------------------------------------------------- physics
+    def step(self) -> None:
+        plant = self.plant
+        m, d = plant.model, plant.data
+        q, v = plant.q, plant.v
+        pin.forwardKinematics(m, d, q, v)
+        o = pin.updateFramePlacement(m, d, self.fid0)
+        rot = o.rotation
+        p0 = o.translation
+        res = None
+        tau_ext = None
+        if self.contact is not None:
+            p_tcp = p0 + rot @ self._tcp_xyz
+            z_tool = rot @ self._z_tool_local
+            if self.contact.gap(p_tcp, z_tool) < 0.0:
+                vel = pin.getFrameVelocity(m, d, self.fid0, LWA)
+                res = self.contact.force(p_tcp, z_tool, p0, vel.linear, vel.angular)
+        if res is not None:
+            f, pc = res
+            jac = pin.computeFrameJacobian(m, d, q, self.fid0, LWA)
+            wrench = np.concatenate([f, _cross(pc - p0, f)])
+            tau_ext = jac.T @ wrench
+            self.tau_ext = tau_ext
+            self.contact_force = f
+            self.in_contact = True
+            fn = float(np.linalg.norm(f))
+            self.max_contact_force = max(self.max_contact_force, fn)
+            if self.motors_on:
+                why = self.supervisor.collision(fn, tau_ext)
+                if why is not None:
+                    self.protective_stop(why, collision=True)
+        elif self.in_contact:
+            self.in_contact = False
+            self.tau_ext = np.zeros(6)
+            self.contact_force = np.zeros(3)
+        # F/T sensor (true wrench: gravity of the tool + contact)
+        fg = rot.T @ (self._mass * self._grav_b)
+        w = self._gw @ fg
+        if res is not None:
+            f, pc = res
+            w[:3] += rot.T @ f
+            w[3:] += rot.T @ _cross(pc - p0, f)
+        self.sensor.sample(w)
+        if self.motors_on:
+            self.motion.tick(q)
+            volts = self.servo.update(q, v, self.motion.q_sp, self.motion.v_sp)
+        else:
+            volts = np.zeros(6)
+        plant.step(volts, tau_ext)
+
+    def protective_stop(self, reason: str, *, collision: bool) -> None:
+        self.motors_on = False
+        self.plant.locked = True
+        self.collision = self.collision or collision
+        self.stop_reason = reason
+        self.stopped = True
+        self.motion.stop(0.0, reason, error=True)
+        self.servo.reset()
+
+    def check_limits(self) -> None:
+        """Once per cycle."""
+        if not self.motors_on:
+            return
+        why = self.supervisor.limits(self.plant.q, self.plant.v)
+        if why is not None:
+            self.protective_stop(why, collision=False)
+
+    # --------------------------------------------------------------------------- EGM side
+    def accept(self, cmd: Command, now: float) -> None:
+        if self.motors_on:
+            self.motion.accept(cmd, now)
+
+    def feedback(self) -> ArmFeedback:
+        m, d = self.model, self.plant.data
+        q = self.plant.q.copy()
+        pin.forwardKinematics(m, d, q)
+        tcp = self.frame_to_base.inverse() * pin.updateFramePlacement(m, d, self.fid_tcp)
+        q_sp = self.motion.q_sp.copy()
+        pin.forwardKinematics(m, d, q_sp)
+        plan = self.frame_to_base.inverse() * pin.updateFramePlacement(m, d, self.fid_tcp)
+        conv = bool(np.all(np.abs(q - self.motion.q_target) < np.deg2rad(0.5)))
+        return ArmFeedback(
+            joints=q,
+            joint_speeds=self.plant.v.copy(),
+            tcp_position=tcp.translation.copy(),
+            tcp_quaternion=_quat(tcp.rotation),
+            planned_joints=q_sp,
+            planned_position=plan.translation.copy(),
+            planned_quaternion=_quat(plan.rotation),
+            measured_force=self.sensor.reading.copy(),
+            motors_on=self.motors_on,
+            mci=self.motion.mci,
+            collision=self.collision,
+            converged=conv,
+        )
+
+    def tcp_world(self) -> pin.SE3:
+        m, d = self.model, self.plant.data
+        pin.forwardKinematics(m, d, self.plant.q)
+        out: pin.SE3 = self.base * pin.updateFramePlacement(m, d, self.fid_tcp)
+        return out
+
+
+def _skew(a: F64) -> F64:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _quat(rot: F64) -> F64:
+    qt = pin.Quaternion(rot)
+    qt.normalize()
+    return np.array([qt.w, qt.x, qt.y, qt.z])

@@ -1,0 +1,70 @@
+"""A cell: one or more arms in one world, advanced together one EGM cycle at a time.
+
+No clock inside: `t` is simulated time, advanced by `step_cycle`. The runner decides when.
+Session bookkeeping (comm timeout, auto-restart) is per arm and in simulated time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim_robot.arm import Arm, ArmFeedback
+from sim_robot.config import SimFile, arm_config
+from sim_robot.motion import Command, Mci
+
+
+class Cell:
+    def __init__(self, cfg: SimFile, urdf: str, seed: int | None = None) -> None:
+        self.cfg = cfg
+        sim = cfg.sim
+        base_seed = sim.seed if seed is None else seed
+        self.arms = [
+            Arm(
+                urdf,
+                cfg.cell,
+                a,
+                sim,
+                arm_config(cfg, a.name),
+                np.random.default_rng([base_seed, i]),
+            )
+            for i, a in enumerate(cfg.cell.arms)
+        ]
+        self.t = 0.0
+        self.cycle = 0
+        self.cycle_s = sim.cycle_ms / 1000.0
+        self.steps = sim.steps_per_cycle
+        for arm in self.arms:
+            arm.motion.start_session(0.0, arm.plant.q)
+
+    def accept(self, i: int, cmd: Command) -> None:
+        self.arms[i].accept(cmd, self.t)
+
+    def step_cycle(self) -> list[int]:
+        """Advance one cycle; returns the arms whose EGM session restarted (new seqno 0)."""
+        arms = self.arms
+        for _ in range(self.steps):
+            for arm in arms:
+                arm.step()
+        self.cycle += 1
+        self.t = self.cycle * self.cycle_s
+        restarted: list[int] = []
+        sim = self.cfg.sim
+        for i, arm in enumerate(arms):
+            arm.check_limits()
+            mo = arm.motion
+            if mo.mci == Mci.RUNNING:
+                since = mo.session_started_at if mo.last_msg_at is None else mo.last_msg_at
+                if self.t - since > sim.comm_timeout_s:
+                    mo.stop(self.t, "comm_timeout", error=False)
+            elif (
+                mo.mci == Mci.STOPPED
+                and sim.auto_restart
+                and arm.motors_on
+                and self.t - mo.stopped_at >= sim.restart_delay_s
+            ):
+                mo.start_session(self.t, arm.plant.q)
+                restarted.append(i)
+        return restarted
+
+    def feedback(self, i: int) -> ArmFeedback:
+        return self.arms[i].feedback()

@@ -1,0 +1,209 @@
+"""The sim's view of an experiment file: `[cell]` (shared with the service) and `[sim]` (ours).
+
+Both are pydantic v2 models with ``extra="forbid"``: a misspelt key or a wrong value is refused
+with a message that names the field. Other top-level tables (`[controller]`, `[task]`,
+`[safety]`, ...) belong to the service and are ignored here. SI units throughout (m, rad, N, s).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# ----------------------------------------------------------------------------------- [cell]
+
+
+class ArmConfig(_Strict):
+    name: str
+    base_xyz: Vec3 = [0.0, 0.0, 0.0]
+    base_rpy: Vec3 = [0.0, 0.0, 0.0]
+    egm_port: int = Field(ge=1, le=65535)
+
+
+class ToolConfig(_Strict):
+    tcp_xyz: Vec3
+    tcp_rpy: Vec3 = [0.0, 0.0, 0.0]
+    mass: float = Field(ge=0.0)
+    com_xyz: Vec3 = [0.0, 0.0, 0.0]
+    tip_radius: float = Field(ge=0.0)
+
+
+class SurfaceConfig(_Strict):
+    point: Vec3
+    normal: Vec3
+
+    @field_validator("normal")
+    @classmethod
+    def _unit(cls, n: list[float]) -> list[float]:
+        norm = math.sqrt(sum(c * c for c in n))
+        if not 0.99 < norm < 1.01:
+            raise ValueError(f"normal must be a unit vector (norm {norm:.4f})")
+        return [c / norm for c in n]
+
+
+class CellConfig(_Strict):
+    name: str
+    urdf: str
+    arms: list[ArmConfig] = Field(min_length=1)
+    tool: ToolConfig
+    surface: SurfaceConfig | None = None
+
+    @field_validator("arms")
+    @classmethod
+    def _unique(cls, arms: list[ArmConfig]) -> list[ArmConfig]:
+        names = [a.name for a in arms]
+        if len(set(names)) != len(names):
+            raise ValueError(f"arm names must be unique: {names}")
+        return arms
+
+
+# ------------------------------------------------------------------------------------ [sim]
+
+
+class MotionConfig(_Strict):
+    """The EGM motion layer (EGMActJoint/EGMActPose and EGMRunJoint/EGMRunPose arguments)."""
+
+    gain_k: float = Field(5.0, ge=0.0, le=20.0)  # 1/s, position gain (ABB: 0..20, default 5)
+    filter_hz: float = Field(20.0, ge=0.0, le=100.0)  # reference LP cut-off; 0 = no filter
+    ramp_in_s: float = Field(0.5, ge=0.0)  # gain ramps 0 -> 1 over this time at session start
+    pos_corr_gain: float = Field(1.0, ge=0.0, le=1.0)  # 0 = pure speed control
+    pose_frame: Literal["world", "base"] = "world"  # frame of pose targets and TCP feedback
+    ik_max_iter: int = Field(30, ge=1, le=200)
+    ik_tol_m: float = Field(1e-6, gt=0.0)
+
+
+class FtSensorConfig(_Strict):
+    """6-axis F/T sensor at the flange. Defaults: an ATI Gamma class lab sensor."""
+
+    noise_force_std: float = Field(0.05, ge=0.0)  # N, per reading (ATI Gamma ~ 1/40 N res.)
+    noise_torque_std: float = Field(0.002, ge=0.0)  # N·m, per reading
+    bias: Vec6 = [0.3, -0.2, 0.5, 0.01, -0.01, 0.005]  # N, N·m: an un-tared sensor's offset
+    lowpass_hz: float = Field(200.0, ge=0.0)  # first-order LP on the signal; 0 = none
+    delay_s: float = Field(0.002, ge=0.0, le=0.1)  # transport/processing delay of a sample
+
+
+class ContactConfig(_Strict):
+    """Contact between the probe's spherical tip and `[cell.surface]`.
+
+    `rigid`: a hard plane; the stiffness is the series stiffness of the surface, the probe, the
+    F/T sensor and the tip (see sim_robot/contact.py for the numbers, ~1e5 N/m).
+    `deformable`: F = K_f (x - x_0) along the normal with K_f = `stiffness`.
+    """
+
+    kind: Literal["rigid", "deformable", "none"] = "rigid"
+    stiffness: float = Field(1.0e5, gt=0.0)  # N/m
+    damping: float = Field(800.0, ge=0.0)  # N·s/m along the normal (only while pressing)
+    friction_mu: float = Field(0.15, ge=0.0, le=2.0)  # Coulomb coefficient, tip on surface
+    friction_v_eps: float = Field(1e-3, gt=0.0)  # m/s, regularisation speed of the friction
+
+
+class SupervisionConfig(_Strict):
+    collision_force_n: float = Field(150.0, gt=0.0)  # |contact force| -> protective stop
+    collision_torque_nm: float = Field(300.0, gt=0.0)  # |J^T F| on any joint -> stop
+    joint_margin_rad: float = Field(0.01, ge=0.0)  # measured q beyond limit + margin -> stop
+    speed_factor: float = Field(1.1, ge=1.0)  # measured |dq| > factor * limit -> stop
+
+
+class SimArmConfig(_Strict):
+    name: str
+    initial_joints: Vec6  # rad
+
+
+class SimConfig(_Strict):
+    cycle_ms: int = Field(4, ge=4, le=400)  # EGM sample period, a multiple of 4 ms
+    physics_hz: int = Field(2000, ge=1000, le=20000)  # integrator and servo (PID) rate
+    comm_timeout_s: float = Field(1.0, gt=0.0)  # no sensor message this long: session ends
+    auto_restart: bool = True  # start a new session after `restart_delay_s`
+    restart_delay_s: float = Field(1.0, ge=0.0)
+    lockstep_timeout_s: float = Field(0.5, gt=0.0)  # lockstep: advance anyway after this wait
+    sensor_host: str = "127.0.0.1"  # the service's address (port: [[cell.arms]].egm_port)
+    seed: int = 0
+    motion: MotionConfig = MotionConfig()
+    ft: FtSensorConfig = FtSensorConfig()
+    contact: ContactConfig = ContactConfig()
+    supervision: SupervisionConfig = SupervisionConfig()
+    arms: list[SimArmConfig] = Field(min_length=1)
+
+    @field_validator("cycle_ms")
+    @classmethod
+    def _multiple_of_4(cls, v: int) -> int:
+        if v % 4:
+            raise ValueError("must be a multiple of 4 ms (EGM sample rates)")
+        return v
+
+    @model_validator(mode="after")
+    def _steps_per_cycle(self) -> SimConfig:
+        steps = self.physics_hz * self.cycle_ms
+        if steps % 1000:
+            raise ValueError(
+                f"physics_hz * cycle_ms / 1000 must be an integer (got {steps / 1000})"
+            )
+        return self
+
+    @property
+    def steps_per_cycle(self) -> int:
+        return self.physics_hz * self.cycle_ms // 1000
+
+
+class SimFile(BaseModel):
+    """The parts of an experiment file the sim reads; other tables are ignored."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+    cell: CellConfig
+    sim: SimConfig
+
+    @model_validator(mode="after")
+    def _arms_match(self) -> SimFile:
+        cell_names = [a.name for a in self.cell.arms]
+        sim_names = [a.name for a in self.sim.arms]
+        if sorted(cell_names) != sorted(sim_names):
+            raise ValueError(f"sim.arms {sim_names} must name the cell's arms {cell_names}")
+        return self
+
+
+class ConfigError(Exception):
+    """The experiment file cannot be used; the message names the field."""
+
+
+def load_config(path: str | Path) -> tuple[SimFile, Path]:
+    """Read and validate; returns the config and the resolved URDF path."""
+    p = Path(path)
+    try:
+        raw = tomllib.loads(p.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{p}: {exc}") from exc
+    return parse_config(raw, p.parent)
+
+
+def parse_config(raw: dict[str, object], folder: Path) -> tuple[SimFile, Path]:
+    try:
+        cfg = SimFile.model_validate(raw)
+    except ValidationError as exc:
+        lines = []
+        for err in exc.errors():
+            where = ".".join(str(x) for x in err["loc"])
+            lines.append(f"  {where}: {err['msg']}")
+        raise ConfigError("invalid config:\n" + "\n".join(lines)) from exc
+    urdf = (folder / cfg.cell.urdf).resolve()
+    if not urdf.is_file():
+        raise ConfigError(f"cell.urdf: no such file {urdf}")
+    return cfg, urdf
+
+
+def arm_config(cfg: SimFile, name: str) -> SimArmConfig:
+    for a in cfg.sim.arms:
+        if a.name == name:
+            return a
+    raise KeyError(name)

@@ -1,0 +1,74 @@
+"""Contact of the probe's spherical tip with a plane: rigid or deformable, with friction.
+
+Geometry (see `[cell.tool]`): the TCP is the tip's extreme point along tool z, so the sphere's
+centre is c = p_tcp − r z_tool. With the plane through p_0 with unit normal n (out of the
+material), the gap is g = n·(c − p_0) − r and the penetration δ = max(0, −g).
+
+Normal force (on the tool, along +n): F_n = max(0, k δ + c_d δ̇). For `deformable` this is
+F_e = K_f (x − x_0) (paper eq. 9) plus optional damping; x_0 is the undeformed surface point.
+Tangential: regularised Coulomb F_t = −μ F_n v_t / sqrt(|v_t|² + ε²).
+
+Rigid-plane stiffness. A "rigid" contact is only as stiff as the chain that closes it:
+1/k = 1/k_plane + 1/k_tip + 1/k_probe + 1/k_sensor + 1/k_mount. A 5 mm steel tip on steel
+(Hertz, E* ≈ 115 GPa, 10 N) gives ~1.6e7 N/m, an ATI Gamma ~1.8e7 N/m axially (~9e6 N/m
+laterally), a 200 mm aluminium probe Ø20 mm ~1.1e8 N/m axially but ~1e5–1e6 N/m in bending
+when the force is not along its axis, and the arm's own structure (not modelled: the links are
+rigid) ~1e6 N/m at the TCP. The series value is dominated by the softest links and lands at
+1e5–1e6 N/m. We take 1e5 N/m, which is also what makes the paper's gains consistent *in mm/N*:
+k_i = 0.03 mm/(N s) = 3e-5 m/(N s), k_p = 2e-7 m/N give (eq. 37) a force rate
+k_i k_f / (1 + k_p k_f) = 3.0/1.02 ≈ 2.9 1/s (τ ≈ 0.34 s) at k_f = 1e5 — stable at 25 Hz and
+matching the paper's figures; in m/N the rate would be 3000 1/s (unstable at 25 Hz), and at
+k_f = 1e6 N/m (mm/N) it is 25 1/s, k·T = 1.0 per 40 ms step: on the edge with the robot's lag.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sim_robot.config import ContactConfig
+
+F64 = NDArray[np.float64]
+
+
+class PlaneContact:
+    """A plane in the arm's base frame; `force` is cheap when there is no contact."""
+
+    def __init__(self, point: F64, normal: F64, cfg: ContactConfig, tip_radius: float) -> None:
+        self.point = np.asarray(point, dtype=np.float64)
+        self.normal = np.asarray(normal, dtype=np.float64)
+        self.enabled = cfg.kind != "none"
+        self.k = cfg.stiffness
+        self.c = cfg.damping
+        self.mu = cfg.friction_mu
+        self.eps2 = cfg.friction_v_eps**2
+        self.r = tip_radius
+        self._offset = float(self.normal @ self.point) + tip_radius
+
+    def gap(self, p_tcp: F64, z_tool: F64) -> float:
+        """Signed distance of the tip sphere from the plane [m] (negative = penetration)."""
+        return float(self.normal @ p_tcp) - self.r * float(self.normal @ z_tool) - self._offset
+
+    def force(
+        self, p_tcp: F64, z_tool: F64, p_flange: F64, v_flange: F64, w_flange: F64
+    ) -> tuple[F64, F64] | None:
+        """(force on the tool [N], application point) in the base frame, or None."""
+        if not self.enabled:
+            return None
+        g = self.gap(p_tcp, z_tool)
+        if g >= 0.0:
+            return None
+        n = self.normal
+        pc = p_tcp - self.r * z_tool - self.r * n  # deepest point of the sphere
+        vc = v_flange + np.cross(w_flange, pc - p_flange)
+        vn = float(n @ vc)
+        fn = self.k * (-g) - self.c * vn
+        if fn <= 0.0:
+            return None
+        f = fn * n
+        if self.mu > 0.0:
+            vt = vc - vn * n
+            f = f - (self.mu * fn / math.sqrt(float(vt @ vt) + self.eps2)) * vt
+        return f, pc

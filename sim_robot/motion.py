@@ -1,0 +1,202 @@
+"""The EGM motion layer of the closed controller (see /work/shared/EGM.md).
+
+Per cycle the newest sensor message wins (`accept`); per servo tick (`tick`) the reference is
+low-pass filtered and turned into a joint speed with ABB's position guidance law
+
+    speed = ramp(t) · (k · PosCorrGain · (q_ref − q) + q̇_ref),
+
+which is integrated into the PID's set-point q_sp (clamped to the joint limits); the PID
+tracks q_sp. Pose targets are solved by the robot's own IK (`ik.py`), cartesian speed
+references mapped through the Jacobian. The session state is the MCI state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Protocol
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from sim_robot.config import MotionConfig
+from sim_robot.ik import DlsIk
+
+F64 = NDArray[np.float64]
+
+
+class Mci(IntEnum):
+    """Same numbers as EgmMCIState."""
+
+    ERROR = 1
+    STOPPED = 2
+    RUNNING = 3
+
+
+class Command(Protocol):
+    """What a transport hands over (SI, pose in `pose_frame`); adapters.egm.SensorCommand fits."""
+
+    @property
+    def joints(self) -> F64 | None: ...
+    @property
+    def position(self) -> F64 | None: ...
+    @property
+    def quaternion(self) -> F64 | None: ...
+    @property
+    def joint_speeds(self) -> F64 | None: ...
+    @property
+    def cartesian_speeds(self) -> F64 | None: ...
+
+
+@dataclass(frozen=True)
+class SimpleCommand:
+    joints: F64 | None = None
+    position: F64 | None = None
+    quaternion: F64 | None = None
+    joint_speeds: F64 | None = None
+    cartesian_speeds: F64 | None = None
+
+
+def _finite(x: F64 | None) -> bool:
+    return x is None or bool(np.all(np.isfinite(x)))
+
+
+class MotionLayer:
+    def __init__(
+        self,
+        cfg: MotionConfig,
+        dt: float,
+        lower: F64,
+        upper: F64,
+        vmax: F64,
+        q0: F64,
+        ik: DlsIk,
+        frame_to_base: pin.SE3,
+    ) -> None:
+        self.cfg = cfg
+        self.dt = dt
+        self.lower, self.upper, self.vmax = lower, upper, vmax
+        self.ik = ik
+        self.frame_to_base = frame_to_base  # pose_frame -> base
+        self._alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.filter_hz * dt) if cfg.filter_hz else 1.0
+        self._kgain = cfg.gain_k * cfg.pos_corr_gain
+        self.mci = Mci.STOPPED
+        self.reason = ""
+        self.q_target = q0.copy()
+        self.v_target = np.zeros(6)
+        self.q_ref = q0.copy()
+        self.v_ref = np.zeros(6)
+        self.q_sp = q0.copy()
+        self.v_sp = np.zeros(6)
+        self.session_t = 0.0
+        self.session_started_at = 0.0
+        self.stopped_at = 0.0
+        self.last_msg_at: float | None = None
+        self.messages = 0
+        self.rejected: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ session (cycle rate)
+    def start_session(self, now: float, q: F64) -> None:
+        self.mci = Mci.RUNNING
+        self.reason = ""
+        self.q_target[:] = q
+        self.q_ref[:] = q
+        self.q_sp[:] = q
+        self.v_target[:] = 0.0
+        self.v_ref[:] = 0.0
+        self.v_sp[:] = 0.0
+        self.session_t = 0.0
+        self.session_started_at = now
+        self.last_msg_at = None
+
+    def stop(self, now: float, reason: str, *, error: bool) -> None:
+        """End the session; the arm holds where it is (EGM_STOP_HOLD)."""
+        if self.mci == Mci.RUNNING:
+            self.stopped_at = now
+        self.mci = Mci.ERROR if error else Mci.STOPPED
+        self.reason = reason
+        self.v_sp[:] = 0.0
+
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def accept(self, cmd: Command, now: float) -> None:
+        """The newest sensor message of this cycle."""
+        if self.mci != Mci.RUNNING:
+            self._reject("not_running")
+            return
+        fields = (cmd.joints, cmd.position, cmd.quaternion, cmd.joint_speeds)
+        if not all(_finite(x) for x in (*fields, cmd.cartesian_speeds)):
+            self._reject("non_finite")  # ignored: it neither moves the arm nor feeds the timeout
+            return
+        self.last_msg_at = now
+        self.messages += 1
+        q_new: F64 | None = None
+        if cmd.joints is not None:
+            if len(cmd.joints) != 6:
+                self._reject("wrong_size")
+                return
+            q_new = np.asarray(cmd.joints, dtype=np.float64)
+        elif cmd.position is not None:
+            q_new = self._solve_pose(cmd.position, cmd.quaternion)
+            if q_new is None:
+                return
+        if q_new is not None:
+            if np.any(q_new < self.lower) or np.any(q_new > self.upper):
+                self.stop(now, "joint_target_out_of_bounds", error=True)
+                return
+            self.q_target[:] = q_new
+        v_new: F64 | None = None
+        if cmd.joint_speeds is not None and len(cmd.joint_speeds) == 6:
+            v_new = np.asarray(cmd.joint_speeds, dtype=np.float64)
+        elif cmd.cartesian_speeds is not None and len(cmd.cartesian_speeds) == 6:
+            tw = np.asarray(cmd.cartesian_speeds, dtype=np.float64)
+            r = self.frame_to_base.rotation
+            tw_b = np.concatenate([r @ tw[:3], r @ tw[3:]])
+            v_new = self.ik.joint_speeds(self.q_target, tw_b)
+        if v_new is not None:
+            if np.any(np.abs(v_new) > self.vmax):
+                self.stop(now, "speed_reference_out_of_bounds", error=True)
+                return
+            self.v_target[:] = v_new
+        elif q_new is not None:
+            self.v_target[:] = 0.0
+
+    def _solve_pose(self, pos: F64, quat: F64 | None) -> F64 | None:
+        if len(pos) != 3 or (quat is not None and len(quat) != 4):
+            self._reject("wrong_size")
+            return None
+        if quat is None:
+            pin.forwardKinematics(self.ik.model, self.ik.data, self.q_target)
+            rot = pin.updateFramePlacement(self.ik.model, self.ik.data, self.ik.fid).rotation
+            target = pin.SE3(rot, self.frame_to_base.act(np.asarray(pos, dtype=np.float64)))
+        else:
+            n = float(np.linalg.norm(quat))
+            if not 0.5 < n < 2.0:
+                self._reject("bad_quaternion")
+                return None
+            w, x, y, z = (float(c) / n for c in quat)
+            local = pin.SE3(pin.Quaternion(w, x, y, z).matrix(), np.asarray(pos, dtype=np.float64))
+            target = self.frame_to_base * local
+        q, ok = self.ik.solve(target, self.q_target)
+        if not ok:
+            self._reject("ik_not_converged")
+            return None
+        return q
+
+    # ------------------------------------------------------------------ servo rate
+    def tick(self, q: F64) -> None:
+        if self.mci != Mci.RUNNING:
+            return
+        a = self._alpha
+        self.q_ref += a * (self.q_target - self.q_ref)
+        self.v_ref += a * (self.v_target - self.v_ref)
+        self.session_t += self.dt
+        ramp = self.session_t / self.cfg.ramp_in_s if self.session_t < self.cfg.ramp_in_s else 1.0
+        speed = np.clip(ramp * (self._kgain * (self.q_ref - q) + self.v_ref), -self.vmax, self.vmax)
+        q_sp = self.q_sp + self.dt * speed
+        np.clip(q_sp, self.lower, self.upper, out=q_sp)
+        self.v_sp = (q_sp - self.q_sp) / self.dt
+        self.q_sp = q_sp

@@ -1,0 +1,67 @@
+"""Small helpers shared by the tests and the benchmarks: build a cell from an experiment file with
+overrides, and compute targets relative to the surface. Virtual time only; no sockets."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from sim_robot.arm import Arm
+from sim_robot.cell import Cell
+from sim_robot.config import SimFile, parse_config
+
+F64 = NDArray[np.float64]
+ROOT = Path(__file__).resolve().parent.parent
+EXP1 = ROOT / "configs" / "exp1_rigid_circle.toml"
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> None:
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(base.get(k), dict):
+            _merge(base[k], v)
+        else:
+            base[k] = v
+
+
+def load_raw(path: Path = EXP1) -> dict[str, Any]:
+    return tomllib.loads(path.read_text())
+
+
+def config(overrides: dict[str, Any] | None = None, path: Path = EXP1) -> tuple[SimFile, Path]:
+    raw = copy.deepcopy(load_raw(path))
+    if overrides:
+        _merge(raw, overrides)
+    return parse_config(raw, path.parent)
+
+
+def make_cell(overrides: dict[str, Any] | None = None, seed: int | None = None) -> Cell:
+    cfg, urdf = config(overrides)
+    return Cell(cfg, str(urdf), seed=seed)
+
+
+def surface_target(arm: Arm, cell: Cell, depth: float) -> F64:
+    """Joints that put the tip `depth` metres into the surface below the current TCP (world
+    normal direction), keeping the orientation; solved with the robot's own IK."""
+    surf = cell.cfg.cell.surface
+    assert surf is not None
+    n_w = np.array(surf.normal)
+    tcp_w = arm.tcp_world()
+    p_w = tcp_w.translation
+    tool_z = tcp_w.rotation[:, 2]
+    r = cell.cfg.cell.tool.tip_radius
+    gap = float(n_w @ (p_w - r * tool_z - np.array(surf.point))) - r
+    goal = pin.SE3(tcp_w.rotation, p_w - (gap + depth) * n_w)
+    q, ok = arm.ik.solve(arm.base.inverse() * goal, arm.plant.q)
+    assert ok
+    return q
+
+
+def run(cell: Cell, seconds: float) -> None:
+    for _ in range(round(seconds / cell.cycle_s)):
+        cell.step_cycle()
