@@ -312,7 +312,9 @@ class ArmController:
         self._pre_contact = start + self.normal * approach.clearance
         self._R_from = self.R_d.copy()
         distance = float(np.linalg.norm(self._pre_contact - x))
-        turn = float(np.linalg.norm(pin.log3(self._R_from.T @ self._goal_rotation())))
+        self._R_goal = self._goal_rotation()
+        self._turn = pin.log3(self._R_from.T @ self._R_goal)
+        turn = float(np.linalg.norm(self._turn))
         duration = max(distance / approach.transfer_speed, turn / TRANSFER_TURN_SPEED, 0.5)
         self._transfer = (t, x.copy(), duration)
         self._phase = "transfer"
@@ -321,8 +323,9 @@ class ArmController:
         self.supervisor.go(State.APPROACH, "start requested: transfer to the pre-contact point", t)
 
     def _goal_rotation(self) -> FloatArray:
-        """Tool z along −n, tool x as near the task's t1 as possible."""
-        return self.R_task.copy()
+        """Tool z along −n; tool x kept as near the tool's current x as possible, so the
+        approach turns the tool the least."""
+        return task_frame(self.normal, self._R_from[:, 0])
 
     def _approach(self, t: float, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         approach = self.config.task.approach
@@ -331,8 +334,7 @@ class ArmController:
             u = min((t - t0) / duration, 1.0)
             s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
             x_d = origin + s * (self._pre_contact - origin)
-            rotation = pin.log3(self._R_from.T @ self._goal_rotation())
-            self.R_d = self._R_from @ pin.exp3(s * rotation)
+            self.R_d = self._R_from @ pin.exp3(s * self._turn)
             if u >= 1.0:
                 self._phase = "settle"
                 self._settle_until = t + TARE_SETTLE_S

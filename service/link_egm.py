@@ -49,7 +49,12 @@ class EgmLink:
     def drops(self) -> dict[str, int]:
         if self._endpoint is None:
             return {}
-        return dict(self._endpoint.session.drops)
+        return self._endpoint.drops
+
+    def arrival_time(self) -> float | None:
+        if self._endpoint is None or self._endpoint.latest is None:
+            return None
+        return self._endpoint.latest.now
 
 
 register_link("egm", EgmLink)

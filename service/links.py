@@ -61,6 +61,10 @@ class RobotLink(Protocol):
         """Counted rejects by reason."""
         ...
 
+    def arrival_time(self) -> float | None:
+        """Event-loop time (`loop.time()`) at which the newest returned feedback arrived."""
+        ...
+
 
 LinkFactory = Callable[[LinkSettings], RobotLink]
 LINKS: dict[str, LinkFactory] = {}
