@@ -26,6 +26,20 @@ JOINTS = np.array([0.0, math.pi / 2, -0.3, 0.1, -math.pi / 4, 2.0])
 Q = np.array([math.cos(0.2), 0.0, math.sin(0.2), 0.0])
 
 
+def assert_close(
+    actual: object, desired: object, *, atol: float = 0.0, rtol: float = 1e-7, err_msg: str = ""
+) -> None:
+    """np.testing.assert_allclose for Optional arrays (None fails)."""
+    assert actual is not None, err_msg
+    np.testing.assert_allclose(
+        np.asarray(actual, dtype=np.float64),
+        np.asarray(desired, dtype=np.float64),
+        atol=atol,
+        rtol=rtol,
+        err_msg=err_msg,
+    )
+
+
 def full_feedback() -> RobotFeedback:
     return RobotFeedback(
         seqno=41,
@@ -93,7 +107,7 @@ def test_robot_round_trip() -> None:
         "collision_quota",
         "rapid_dnum",
     ):
-        np.testing.assert_allclose(getattr(out, name), getattr(fb, name), atol=1e-12, err_msg=name)
+        assert_close(getattr(out, name), getattr(fb, name), atol=1e-12, err_msg=name)
     assert out.clock_s == pytest.approx(fb.clock_s, abs=1e-6)
     assert out.motor_state is MotorState.ON
     assert out.mci_state is MciState.RUNNING
@@ -124,7 +138,7 @@ def test_sensor_round_trip() -> None:
         "cartesian_speeds",
         "rapid_dnum",
     ):
-        np.testing.assert_allclose(getattr(out, name), getattr(cmd, name), atol=1e-12, err_msg=name)
+        assert_close(getattr(out, name), getattr(cmd, name), atol=1e-12, err_msg=name)
 
 
 def test_decoded_arrays_are_read_only() -> None:
@@ -186,7 +200,7 @@ def test_units_from_the_wire_abb_robot_client_style() -> None:
     cmd = decode_sensor(m.SerializeToString())
     assert cmd.time_ms is None and cmd.seqno == 12
     assert cmd.joints is not None
-    np.testing.assert_allclose(cmd.joints, [math.pi / 2, -math.pi / 4, 0, 0, 0, math.pi])
+    assert_close(cmd.joints, [math.pi / 2, -math.pi / 4, 0, 0, 0, math.pi])
 
 
 def test_euler_wins_over_quaternion_in_sensor_pose() -> None:
@@ -198,8 +212,8 @@ def test_euler_wins_over_quaternion_in_sensor_pose() -> None:
     e.x, e.y, e.z = 0.0, 0.0, 90.0  # rotation about z by 90°
     cmd = decode_sensor(m.SerializeToString())
     assert cmd.quaternion is not None
-    np.testing.assert_allclose(cmd.quaternion, [math.sqrt(0.5), 0, 0, math.sqrt(0.5)], atol=1e-12)
-    np.testing.assert_allclose(cmd.position, [0.001, 0.002, 0.003])
+    assert_close(cmd.quaternion, [math.sqrt(0.5), 0, 0, math.sqrt(0.5)], atol=1e-12)
+    assert_close(cmd.position, [0.001, 0.002, 0.003])
 
 
 def test_near_unit_quaternion_is_normalised() -> None:
@@ -209,7 +223,7 @@ def test_near_unit_quaternion_is_normalised() -> None:
     m.planned.cartesian.pos.x = m.planned.cartesian.pos.y = m.planned.cartesian.pos.z = 0
     cmd = decode_sensor(m.SerializeToString())
     assert cmd.quaternion is not None
-    np.testing.assert_allclose(cmd.quaternion, [1, 0, 0, 0])
+    assert_close(cmd.quaternion, [1, 0, 0, 0])
 
 
 def test_absent_header_is_accepted_for_sensor() -> None:

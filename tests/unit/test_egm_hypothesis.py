@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import TypeVar
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -28,57 +29,80 @@ from adapters.egm import (
     encode_robot,
     encode_sensor,
 )
+from adapters.egm.messages import FloatArray
 
+T = TypeVar("T")
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 weird = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -0.0, 5e-324])
 
 
-def unit_quaternion(v: list[float]) -> np.ndarray:
-    a = np.array(v) + np.array([1e-3, 0, 0, 0])
-    return a / np.linalg.norm(a)
+def assert_close(
+    actual: object, desired: object, *, atol: float = 0.0, rtol: float = 1e-7, err_msg: str = ""
+) -> None:
+    """np.testing.assert_allclose for Optional arrays (None fails)."""
+    assert actual is not None, err_msg
+    np.testing.assert_allclose(
+        np.asarray(actual, dtype=np.float64),
+        np.asarray(desired, dtype=np.float64),
+        atol=atol,
+        rtol=rtol,
+        err_msg=err_msg,
+    )
+
+
+def unit_quaternion(v: list[float]) -> FloatArray:
+    a = np.array(v, dtype=np.float64) + np.array([1e-3, 0, 0, 0])
+    out: FloatArray = a / np.linalg.norm(a)
+    return out
+
+
+def vec(n: int, lo: int | None = None) -> st.SearchStrategy[FloatArray]:
+    """Finite float vectors of exactly n values (or lo..n values)."""
+    return st.lists(finite, min_size=n if lo is None else lo, max_size=n).map(
+        lambda v: np.array(v, dtype=np.float64)
+    )
+
+
+def maybe(s: st.SearchStrategy[T]) -> st.SearchStrategy[T | None]:
+    return st.none() | s
+
+
+quaternions = st.lists(st.floats(0, 1), min_size=4, max_size=4).map(unit_quaternion)
 
 
 @st.composite
 def feedbacks(draw: st.DrawFn) -> RobotFeedback:
-    vec = lambda n: st.lists(finite, min_size=n, max_size=n).map(np.array)  # noqa: E731
-    maybe = lambda s: st.none() | s  # noqa: E731
     return RobotFeedback(
         seqno=draw(st.integers(0, 2**32 - 1)),
         time_ms=draw(maybe(st.integers(0, 2**32 - 1))),
         joints=draw(vec(6)),
         tcp_position=draw(maybe(vec(3))),
-        tcp_quaternion=draw(
-            maybe(st.lists(st.floats(0, 1), min_size=4, max_size=4).map(unit_quaternion))
-        ),
+        tcp_quaternion=draw(maybe(quaternions)),
         measured_force=draw(maybe(vec(6))),
         fc_active=draw(maybe(st.booleans())),
         utilization_rate=draw(maybe(finite)),
-        test_signals=draw(maybe(st.lists(finite, min_size=1, max_size=6).map(np.array))),
-        rapid_dnum=draw(maybe(st.lists(finite, min_size=1, max_size=40).map(np.array))),
+        test_signals=draw(maybe(vec(6, 1))),
+        rapid_dnum=draw(maybe(vec(40, 1))),
     )
 
 
 @st.composite
 def commands(draw: st.DrawFn) -> SensorCommand:
-    vec = lambda n: st.lists(finite, min_size=n, max_size=n).map(np.array)  # noqa: E731
-    maybe = lambda s: st.none() | s  # noqa: E731
     return SensorCommand(
         seqno=draw(st.integers(0, 2**32 - 1)),
         time_ms=draw(maybe(st.integers(0, 2**32 - 1))),
         joints=draw(maybe(vec(6))),
         position=draw(maybe(vec(3))),
-        quaternion=draw(
-            maybe(st.lists(st.floats(0, 1), min_size=4, max_size=4).map(unit_quaternion))
-        ),
+        quaternion=draw(maybe(quaternions)),
         joint_speeds=draw(maybe(vec(6))),
         cartesian_speeds=draw(maybe(vec(6))),
     )
 
 
 def check_finite(obj: RobotFeedback | SensorCommand) -> None:
-    for name in obj.__slots__:  # type: ignore[attr-defined]
+    for name in obj.__slots__:
         v = getattr(obj, name)
         if isinstance(v, np.ndarray):
             assert np.isfinite(v).all(), name
@@ -149,7 +173,7 @@ def test_mutated_datagrams(data: bytes) -> None:
 def test_robot_round_trip_property(fb: RobotFeedback) -> None:
     out = decode_robot(encode_robot(fb))
     assert out.seqno == fb.seqno and out.time_ms == fb.time_ms
-    np.testing.assert_allclose(out.joints, fb.joints, rtol=1e-12, atol=1e-12)
+    assert_close(out.joints, fb.joints, rtol=1e-12, atol=1e-12)
     if fb.measured_force is not None:
         np.testing.assert_array_equal(out.measured_force, fb.measured_force)
 
@@ -163,7 +187,7 @@ def test_sensor_round_trip_property(cmd: SensorCommand) -> None:
         a, b = getattr(out, name), getattr(cmd, name)
         assert (a is None) == (b is None)
         if a is not None:
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+            assert_close(a, b, rtol=1e-12, atol=1e-9)
 
 
 ADDRS = [("127.0.0.1", 50000), ("127.0.0.1", 50001), ("10.0.0.3", 6511)]

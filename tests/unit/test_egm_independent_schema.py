@@ -32,6 +32,21 @@ from adapters.egm import (
     encode_sensor,
 )
 
+
+def assert_close(
+    actual: object, desired: object, *, atol: float = 0.0, rtol: float = 1e-7, err_msg: str = ""
+) -> None:
+    """np.testing.assert_allclose for Optional arrays (None fails)."""
+    assert actual is not None, err_msg
+    np.testing.assert_allclose(
+        np.asarray(actual, dtype=np.float64),
+        np.asarray(desired, dtype=np.float64),
+        atol=atol,
+        rtol=rtol,
+        err_msg=err_msg,
+    )
+
+
 # --------------------------------------------------------------------------- the table
 # (number, label, type, name); type is a scalar name or a message name. Typed in from EGM.md.
 OPT, R, REP = "optional", "required", "repeated"
@@ -282,24 +297,24 @@ def test_hand_robot_datagram_decoded_by_project() -> None:
     )
     fb = decode_robot(data)
     assert (fb.seqno, fb.time_ms) == (5, 20)
-    np.testing.assert_allclose(fb.joints, np.deg2rad([90, 0, -90, 0, 45, 0]))
-    np.testing.assert_allclose(fb.tcp_position, [0.5, 0, 0.25])
-    np.testing.assert_allclose(fb.tcp_quaternion, [1, 0, 0, 0])
+    assert_close(fb.joints, np.deg2rad([90, 0, -90, 0, 45, 0]))
+    assert_close(fb.tcp_position, [0.5, 0, 0.25])
+    assert_close(fb.tcp_quaternion, [1, 0, 0, 0])
     assert fb.motor_state is MotorState.OFF
     assert fb.mci_state is MciState.RUNNING
     assert fb.rapid_state is RapidState.STOPPED
     assert fb.fc_active is True
-    np.testing.assert_allclose(fb.measured_force, [0, 0, -10, 0, 0, 0.5])
+    assert_close(fb.measured_force, [0, 0, -10, 0, 0, 0.5])
     assert fb.utilization_rate == 55.0 and fb.move_index == 42
     assert fb.collision_triggered is False
-    np.testing.assert_allclose(fb.collision_quota, [0.25])
+    assert_close(fb.collision_quota, [0.25])
 
 
 def test_packed_doubles_are_accepted() -> None:
     """A proto2 parser must accept packed encoding of repeated scalars too."""
     packed = struct.pack("<6d", 10, 20, 30, 40, 50, 60)
     data = f_msg(1, f_varint(1, 0)) + f_msg(2, f_msg(1, f_msg(1, packed)))
-    np.testing.assert_allclose(decode_robot(data).joints, np.deg2rad([10, 20, 30, 40, 50, 60]))
+    assert_close(decode_robot(data).joints, np.deg2rad([10, 20, 30, 40, 50, 60]))
 
 
 # --------------------------------------------------------------------------- sensor -> robot
@@ -335,15 +350,15 @@ def test_hand_sensor_datagram_decoded_by_project() -> None:
     )
     cmd = decode_sensor(data)
     assert cmd.seqno == 8 and cmd.time_ms is None
-    np.testing.assert_allclose(cmd.joints, [0, math.pi / 2, 0, 0, -math.pi / 2, 0])
+    assert_close(cmd.joints, [0, math.pi / 2, 0, 0, -math.pi / 2, 0])
     pose = f_msg(1, f_double(1, 100) + f_double(2, 200) + f_double(3, 300)) + f_msg(
         2, f_double(1, 0) + f_double(2, 0) + f_double(3, 0) + f_double(4, 1)
     )
     speeds = f_msg(2, f_doubles(1, [1000, 0, 0, 0, 0, 90]))
     cmd = decode_sensor(f_msg(2, f_msg(2, pose)) + f_msg(3, speeds))
-    np.testing.assert_allclose(cmd.position, [0.1, 0.2, 0.3])
-    np.testing.assert_allclose(cmd.quaternion, [0, 0, 0, 1])
-    np.testing.assert_allclose(cmd.cartesian_speeds, [1, 0, 0, 0, 0, math.pi / 2])
+    assert_close(cmd.position, [0.1, 0.2, 0.3])
+    assert_close(cmd.quaternion, [0, 0, 0, 1])
+    assert_close(cmd.cartesian_speeds, [1, 0, 0, 0, 0, math.pi / 2])
 
 
 # --------------------------------------------------------------------------- descriptor

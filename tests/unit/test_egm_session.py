@@ -26,6 +26,20 @@ SENSOR = ("10.0.0.1", 6511)
 Q = np.array([1.0, 0.0, 0.0, 0.0])
 
 
+def assert_close(
+    actual: object, desired: object, *, atol: float = 0.0, rtol: float = 1e-7, err_msg: str = ""
+) -> None:
+    """np.testing.assert_allclose for Optional arrays (None fails)."""
+    assert actual is not None, err_msg
+    np.testing.assert_allclose(
+        np.asarray(actual, dtype=np.float64),
+        np.asarray(desired, dtype=np.float64),
+        atol=atol,
+        rtol=rtol,
+        err_msg=err_msg,
+    )
+
+
 def feedback(robot: RobotSession, now: float, j0: float = 0.0) -> bytes:
     return robot.build_feedback(
         now, joints=np.array([j0, 0, 0, 0, 0, 0]), tcp_position=[0.5, 0, 1], tcp_quaternion=Q
@@ -197,7 +211,7 @@ def test_robot_keeps_newest_command() -> None:
     assert kinds(robot.receive_datagram(c2, SENSOR, 0.009)) == [SequenceGap, CommandReceived]
     assert robot.receive_datagram(c1, SENSOR, 0.010) == [Reordered(seqno=1, newest=2)]
     assert robot.latest_command is not None and robot.latest_command.joints is not None
-    np.testing.assert_allclose(robot.latest_command.joints, 0.3)
+    assert_close(robot.latest_command.joints, 0.3)
     assert robot.last_command_at == 0.009
     assert robot.drops == {"reordered": 1}
 
