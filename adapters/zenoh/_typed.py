@@ -1,13 +1,12 @@
-"""Typed edges for two untyped things: msgpack (no stubs installed: `msgpack-types` is a dev
-dependency that is missing from the venv) and the few zenoh stub methods that lack a return
-annotation (`undeclare`, `Query.drop`)."""
+"""Typed edges: msgpack with forceplan's options in one place, and the few zenoh stub methods
+that lack a return annotation (`undeclare`, `Query.drop`), which mypy --strict refuses."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
 
-import msgpack  # type: ignore[import-untyped]
+import msgpack
 
 
 def packb(value: Any, default: Callable[[Any], Any] | None = None) -> bytes:

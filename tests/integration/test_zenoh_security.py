@@ -97,7 +97,7 @@ def test_usrpwd_without_or_with_wrong_credentials_gets_no_session(secured: str) 
             SessionSettings(connect=[secured], user="mallory", password="x"),
         ):
             with pytest.raises(zenoh.ZError):
-                open_session(settings).close()
+                open_session(settings)
     finally:
         out = stop(daemon)
     assert last_json(out)["calls"] == []
@@ -140,7 +140,7 @@ def test_mutual_tls_roles_by_certificate_name(tmp_path: Path) -> None:
                 '{transport: {link: {tls: {root_ca_certificate: "%s"}}}}' % (pki / "ca.pem")
             )
             with pytest.raises(zenoh.ZError):
-                open_session(SessionSettings(connect=[endpoint], config_path=anonymous)).close()
+                open_session(SessionSettings(connect=[endpoint], config_path=anonymous))
             with open_session(
                 SessionSettings(connect=[endpoint], config_path=identity("operator"))
             ) as s:
