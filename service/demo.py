@@ -9,23 +9,20 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
-import time
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import IO
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from service.processes import drain_into, free_udp_port, stop_process, wait_ready
 from service.report import print_report, report
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = {"exp1": REPO_ROOT / "configs" / "exp1_rigid_circle.toml"}
-READY_TIMEOUT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -36,35 +33,6 @@ class DemoOptions:
     out_dir: Path | None = None
     transport: str = "egm"
     seed: int = 1
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def _wait_ready(process: subprocess.Popen[str], name: str, log_path: Path) -> None:
-    assert process.stdout is not None
-    deadline = time.monotonic() + READY_TIMEOUT_S
-    while time.monotonic() < deadline:
-        line = process.stdout.readline()
-        if line.strip() == "READY":
-            return
-        if not line and process.poll() is not None:
-            break
-    raise RuntimeError(f"{name} did not start (see {log_path})")
-
-
-def _stop(process: subprocess.Popen[str] | None) -> None:
-    if process is None or process.poll() is not None:
-        return
-    process.send_signal(signal.SIGTERM)
-    try:
-        process.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
 
 
 def run_demo(options: DemoOptions, console: Console | None = None) -> int:
@@ -105,7 +73,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
                 env=env,
                 cwd=REPO_ROOT,
             )
-            _wait_ready(daemon, "the daemon", out_dir / "daemon.log")
+            wait_ready(daemon, "the daemon", daemon_log)
             sim = subprocess.Popen(
                 sim_cmd,
                 stdout=subprocess.PIPE,
@@ -114,33 +82,18 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
                 env=env,
                 cwd=REPO_ROOT,
             )
-            _wait_ready(sim, "the sim", out_dir / "sim.log")
-            _forward(sim.stdout, sim_log)
+            wait_ready(sim, "the sim", sim_log)
+            drain_into(sim.stdout, sim_log)
             code = _follow(daemon, sim, console)
         finally:
-            _stop(sim)
-            _stop(daemon)
+            stop_process(sim)
+            stop_process(daemon)
     if code != 0:
         console.print(f"[red]the daemon ended with code {code}[/] (see {out_dir / 'daemon.log'})")
     result = report(out_dir / "run.mcap", out_dir)
     print_report(result, console)
     console.print(f"metrics: {out_dir / 'metrics.json'}; recording: {out_dir / 'run.mcap'}")
     return code
-
-
-def _forward(stream: IO[str] | None, sink: IO[str]) -> None:
-    """Drain a child's stdout into its log from a thread, so its pipe never fills."""
-    import threading
-
-    if stream is None:
-        return
-
-    def pump() -> None:
-        for line in stream:
-            sink.write(line)
-            sink.flush()
-
-    threading.Thread(target=pump, daemon=True).start()
 
 
 def _follow(daemon: subprocess.Popen[str], sim: subprocess.Popen[str], console: Console) -> int:
