@@ -146,7 +146,7 @@ def _render(watcher: StateWatcher, args: argparse.Namespace) -> Any:
 
     alive = "[green]up[/]" if watcher.daemon_alive() else "[red]down[/]"
     table = Table(title=f"forceplan {args.cell} — daemon {alive}")
-    for column in ("arm", "state", "F_d N", "F N", "|e_x| mm", "recv", "lost"):
+    for column in ("arm", "state", "F_d,z N", "F_z N", "|x_d - x| mm", "recv", "lost"):
         table.add_column(column, justify="right")
     for arm, stats in sorted(watcher.snapshot().items()):
         table.add_row(arm, *_row(stats))
@@ -157,10 +157,10 @@ def _row(stats: StreamStats) -> list[str]:
     latest = stats.latest
     force = latest.get("force") or []
     fz = f"{force[2]:.2f}" if len(force) >= 3 else "-"
-    fd = latest.get("force_desired")
+    desired = latest.get("force_desired") or []
     error = latest.get("position_error") or []
     e_mm = f"{1000.0 * sum(v * v for v in error) ** 0.5:.3f}" if error else "-"
-    fd_text = f"{fd:.2f}" if isinstance(fd, float | int) else "-"
+    fd_text = f"{desired[2]:.2f}" if len(desired) >= 3 else "-"
     return [
         str(latest.get("state", "-")),
         fd_text,

@@ -5,6 +5,7 @@ The daemon calls, on its loop thread, once its zenoh session is open::
     remote = serve_control(api, loop, session, cell, arms=("left",), decimation=1)
     ...
     remote.publish("left", snapshot)   # every control step, see StateSnapshot
+    # or let the daemon's step listeners do it: daemon.listeners.append(remote.on_step)
     ...
     remote.close()                     # or `with serve_control(...) as remote:`
 """
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import zenoh
 
@@ -40,6 +41,35 @@ def dispatch(api: ControlApi, name: str, request: object) -> bytes:
     except CommandRejected as exc:
         return error_reply(f"{name} rejected: {exc.reason}", "rejected")
     return ok_reply()
+
+
+class StepLike(Protocol):
+    """The fields of `service.cycle.StepOutput` a snapshot is made of."""
+
+    t: float
+    state: Any
+    outer: bool
+    x: Any
+    x_d: Any
+    f: Any
+    f_d: Any
+    e_f: Any
+    x_f: Any
+
+
+def snapshot_from_step(out: StepLike) -> dict[str, Any]:
+    """The documented `StateSnapshot` of one control step (numpy left to the encoder)."""
+    return {
+        "t": float(out.t),
+        "state": str(out.state),
+        "outer": bool(out.outer),
+        "force": out.f,
+        "force_desired": out.f_d,
+        "force_error": out.e_f,
+        "position": out.x[:3],
+        "position_error": out.x_d[:3] - out.x[:3],
+        "x_f": out.x_f,
+    }
 
 
 _PLAIN = {
@@ -72,6 +102,12 @@ class RemoteControl:
 
     def publish(self, arm: str, snapshot: Mapping[str, Any]) -> bool:
         return self.publishers[arm].publish(snapshot)
+
+    def on_step(self, arm: str, out: StepLike, _controller: object = None) -> None:
+        """A daemon step listener (`(arm, StepOutput, ArmController)`): publish that step."""
+        publisher = self.publishers.get(arm)
+        if publisher is not None:
+            publisher.publish_lazy(lambda: snapshot_from_step(out))
 
     def close(self) -> None:
         self.presence.close()

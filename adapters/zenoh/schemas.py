@@ -113,19 +113,22 @@ def decode_reply(payload: bytes) -> dict[str, Any]:
 
 
 class StateSnapshot(TypedDict, total=False):
-    """What the daemon hands to `StatePublisher.publish` for one arm (SI units).
+    """What the daemon hands to `StatePublisher.publish` for one arm (SI units, task frame).
 
     Required: `t`, `state`. The publisher adds `v`, `seq`, `cycle`, `cell`, `arm`.
+    Vectors are plain lists (numpy arrays are converted on encoding).
     """
 
-    t: float  # daemon time of the control step, s (monotonic, robot-clocked)
-    state: str  # idle | approach | contact | track | retract | done | fault | paused
+    t: float  # robot time of the control step, s
+    state: str  # idle | approach | contact | track | retract | done | fault (| paused)
     task: str  # loaded task name
-    force: list[float]  # measured wrench in the task frame [fx, fy, fz, tx, ty, tz], N, N·m
-    force_desired: float  # desired normal force F_d, N
-    force_error: float  # F_d - F_e along the normal, N
-    position_error: list[float]  # x_d - x, [x, y, z], m
-    x_f: list[float]  # force-law position offset, m
+    outer: bool  # this step ran the outer (force) loop
+    force: list[float]  # measured force F_e, N (task frame; 3 or 6 values, N·m after 3)
+    force_desired: list[float]  # desired force F_d, N (same layout as `force`)
+    force_error: list[float]  # e_F = F_d - F_e, N
+    position: list[float]  # measured TCP position x, m
+    position_error: list[float]  # x_d - x, m
+    x_f: list[float]  # force-law position correction, m
     fault: str | None  # fault reason when state == "fault"
 
 

@@ -7,7 +7,7 @@ messages, so a receiver counts losses as gaps) and `cycle` (the publish-call cou
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import zenoh
@@ -39,8 +39,17 @@ class StatePublisher:
 
     def publish(self, snapshot: Mapping[str, Any]) -> bool:
         """Count one control step; send it if it falls on the decimation. True if sent."""
+        return self.publish_lazy(lambda: snapshot)
+
+    def publish_lazy(self, make: Callable[[], Mapping[str, Any]]) -> bool:
+        """As `publish`, building the snapshot only for steps that are sent."""
         self.cycles += 1
         if (self.cycles - 1) % self.decimation or self._publisher is None:
+            return False
+        try:
+            snapshot = make()
+        except Exception:  # a snapshot that cannot be built is counted, never raised
+            self.errors += 1
             return False
         message = {**snapshot, **self._header, "seq": self.sent, "cycle": self.cycles - 1}
         try:

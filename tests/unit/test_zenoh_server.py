@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import asyncio
 import threading
+from types import SimpleNamespace
 from typing import Any, cast
 
 import msgpack
 
 from adapters.zenoh.commands import CommandServer
-from adapters.zenoh.schemas import decode_reply, decode_state, encode_request
+from adapters.zenoh.schemas import decode_reply, decode_state, encode_request, encode_state
 from adapters.zenoh.state import StatePublisher
 from service.control_api import CommandRejected
 from service.remote import dispatch
@@ -155,3 +156,21 @@ def test_state_publisher_decimates_and_numbers_what_it_sends() -> None:
     for _ in range(3):
         publisher.publish({"t": 2.0})  # cycles 13, 14, 15
     assert msgpack.unpackb(session.puts[-1])["seq"] == 4  # a failed send takes no seq
+
+
+def test_snapshot_from_a_step_output() -> None:
+    import numpy as np
+
+    from service.remote import snapshot_from_step
+    from service.supervisor import State
+
+    step = SimpleNamespace(
+        t=1.5, state=State.TRACK, outer=True, x=np.array([1.0, 2.0, 3.0]),
+        x_d=np.array([1.0, 2.0, 3.001]), f=np.array([0.0, 0.0, 9.5]),
+        f_d=np.array([0.0, 0.0, 10.0]), e_f=np.array([0.0, 0.0, 0.5]), x_f=np.zeros(3),
+    )  # fmt: skip
+    message = decode_state(encode_state({**snapshot_from_step(step), "v": 1}))
+    assert message is not None
+    assert message["state"] == "track" and message["t"] == 1.5
+    assert message["force_desired"] == [0.0, 0.0, 10.0]
+    assert abs(message["position_error"][2] - 0.001) < 1e-12
