@@ -181,8 +181,7 @@ class ArmController:
 
         outer = self._cycle % self.divider == 0
         self._cycle += 1
-        x_0 = self.x_d.copy()
-        f_d = np.zeros(3)
+        touched = self._contact_detected(t, x)
         if outer:
             dt = 0.0 if self._last_outer_t is None else t - self._last_outer_t
             self._last_outer_t = t
@@ -190,6 +189,8 @@ class ArmController:
             self._solve(t)
         else:
             x_0, f_d = self._nominal
+            if touched:
+                self._solve(t)  # contact is an event: stop the descent now, not next sample
         e_f = f_d - self._force_task
         return StepOutput(
             joints=self.q_d.copy() if self.q_d is not None else q,
@@ -347,19 +348,29 @@ class ArmController:
                 log.info("%s: tared at the pre-contact point; descending", self.name)
             return self._pre_contact, self._pre_contact
         travel = approach.approach_speed * (t - self._descend_start)
-        if self.normal_force > approach.contact_force:
-            self._contact_at = t
-            # Bumpless: the law starts with x_f equal to where the reference already is.
-            depth = float((self._start_point - self.x_d) @ self.normal)
-            self.law.reset(np.array([0.0, 0.0, depth]))
-            self.supervisor.go(State.CONTACT, f"contact detected at {self.normal_force:.2f} N", t)
-            return self._start_point, self.x_d
         if travel > approach.clearance + approach.max_travel:
             self._fault(f"no contact after {travel * 1000:.0f} mm of descent", t)
             return self.x_d, self.x_d
         self._xd_ff = -self.normal * approach.approach_speed
         x_d = self._pre_contact - self.normal * travel
         return x_d, x_d
+
+    def _contact_detected(self, t: float, x: FloatArray) -> bool:
+        """Checked every robot cycle while descending. On contact the reference jumps back to
+        the measured TCP (the robot lags its reference, so the reference is already deeper
+        than the tool) and the law starts from there (bumpless)."""
+        if self.supervisor.state is not State.APPROACH or self._phase != "descend":
+            return False
+        if self.normal_force <= self.config.task.approach.contact_force:
+            return False
+        self._contact_at = t
+        self.x_d = x.copy()
+        self._xd_ff = np.zeros(3)
+        self._nominal = (self._start_point, np.zeros(3))
+        depth = float((self._start_point - x) @ self.normal)
+        self.law.reset(np.array([0.0, 0.0, depth]))
+        self.supervisor.go(State.CONTACT, f"contact detected at {self.normal_force:.2f} N", t)
+        return True
 
     def _task_time(self, t: float) -> float:
         paused = self._paused_total + (t - self._pause_started if self._pause_started else 0.0)
