@@ -27,3 +27,8 @@ def undeclare(entity: Any) -> None:
 def drop(query: Any) -> None:
     """Finalise a zenoh query (no more replies)."""
     query.drop()
+
+
+def close_session(session: Any) -> None:
+    """`Session.close()` (unannotated in the stubs)."""
+    session.close()
