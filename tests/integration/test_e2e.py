@@ -1,0 +1,98 @@
+"""End to end over real UDP: the daemon and the sim as two processes on loopback."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.config import load_experiment
+from service.telemetry import read_recording
+from service.theory import (
+    fit_decay_rate,
+    mean_force_error,
+    predicted_decay_rate,
+    predicted_ramp_error,
+)
+
+from .processes import CONFIGS, REPO, running_cell
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.mark.timeout(600)
+def test_demo_exp1_fast_reaches_the_papers_row(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    result = subprocess.run(
+        [sys.executable, "-m", "service.cli", "demo", "exp1", "--fast", "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=550,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "paper" in result.stdout  # the Table-1-style comparison was printed
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["experiment"] == "exp1"
+    assert metrics["outer_rate_hz"] == 25
+    indexes = {index["error"]: index for index in metrics["indexes"]}
+    assert indexes["e"]["unit"] == "mm"
+    assert indexes["e"]["rmse"] <= 0.904  # the paper's experiment 1 row
+    assert indexes["e_fz"]["rmse"] <= 0.586
+    assert indexes["e"]["linf"] <= 1.2708
+    assert indexes["e_fz"]["linf"] <= 1.8679
+    for name in ("exp1_force.png", "exp1_xyz.png", "exp1_position_error.png", "run.mcap"):
+        assert (out / name).stat().st_size > 1000
+    recording = read_recording(out / "run.mcap")
+    assert recording.complete
+    table = recording.cycles["rob1"]
+    track = table.state == "track"
+    assert 59.0 < float(np.ptp(table.t[track])) < 61.0  # one full circle was tracked
+
+
+@pytest.mark.timeout(300)
+def test_sigterm_mid_task_retracts_holds_and_closes_the_recording(tmp_path: Path) -> None:
+    config = CONFIGS / "exp1_rigid_circle.toml"
+    with running_cell(config, tmp_path, exit_when_done=False) as cell:
+        for progress in cell.progress():
+            arm = progress["rob1"]
+            if arm["state"] == "track" and arm["task_t"] > 3.0:
+                break
+        else:
+            pytest.fail("the task never reached track")
+        cell.daemon.send_signal(signal.SIGTERM)
+        assert cell.daemon.wait(timeout=60) == 0
+        assert cell.sim.poll() is None  # the robot is still there, holding
+    recording = read_recording(tmp_path / "run.mcap")
+    assert recording.complete
+    kinds = [event.kind for event in recording.events]
+    assert kinds[-2:] == ["track->retract", "retract->done"]
+    table = recording.cycles["rob1"]
+    surface = load_experiment(config).cell.surface
+    assert surface is not None
+    height = (table.x[-1] - np.array(surface.point)) @ np.array(surface.normal)
+    assert height > 0.02  # retracted off the plane before exiting
+    assert abs(table.f[-1, 2]) < 1.0
+
+
+@pytest.mark.timeout(600)
+def test_deformable_contact_follows_eq_37_and_eq_39(tmp_path: Path) -> None:
+    config_path = CONFIGS / "deformable_press.toml"
+    config = load_experiment(config_path)
+    with running_cell(config_path, tmp_path) as cell:
+        assert cell.daemon.wait(timeout=500) == 0
+    table = read_recording(tmp_path / "run.mcap").cycles["rob1"]
+    kp = config.controller.gain_vector("kp")[2]
+    ki = config.controller.gain_vector("ki")[2]
+    kf = 5000.0  # [sim.contact].stiffness in the same file
+    track = table.state == "track"
+    t0 = float(table.t[track][0])
+    fit = fit_decay_rate(table, t0, t0 + 20.0)
+    assert fit.rate == pytest.approx(predicted_decay_rate(kp, ki, kf), rel=0.2)
+    steady = mean_force_error(table, t0 + 32.0, t0 + 40.0)
+    assert steady == pytest.approx(predicted_ramp_error(0.5, ki, kf), rel=0.2)
