@@ -48,7 +48,10 @@ async def test_sim_zenoh_transport_talks_to_the_zenoh_link() -> None:
         command = None
         for _ in range(100):
             assert link.send_joint_target(np.full(6, 0.2), None)
-            ready = await asyncio.to_thread(select.select, robot.fileno_list(), [], [], 0.05)
+            fds = robot.fileno_list()
+            ready: tuple[list[int], list[int], list[int]] = await asyncio.to_thread(
+                select.select, fds, [], [], 0.05
+            )
             got = robot.poll(0.0)
             if ready[0] and got.commands[0] is not None:
                 command = got.commands[0]
