@@ -102,7 +102,10 @@ class Arm:
         self._grav_b = self.base.rotation.T @ GRAVITY
         self._mass = tool.mass
         self._com = np.array(tool.com_xyz)
-        self._gw = np.vstack([np.eye(3), _skew(self._com)])  # gravity wrench map (tool0)
+        # tool weight in tool0: f = R0ᵀ m g = R_tcp (R_tcpframeᵀ m g); moment = com × f
+        self._gw = np.vstack([np.eye(3), _skew(self._com)]) @ r_tcp
+        self._mg = self._mass * self._grav_b
+        self._zero = np.zeros(6)
         self.tau_ext = np.zeros(6)
         self.contact_force = np.zeros(3)  # on the tool, base frame
         self.in_contact = False
@@ -111,6 +114,10 @@ class Arm:
         self.stop_reason = ""
         self.stopped = False
         self.max_contact_force = 0.0
+        # prime the sensor with the tool's weight at the initial pose
+        pin.forwardKinematics(model, self.plant.data, self.plant.q)
+        rot = pin.updateFramePlacement(model, self.plant.data, self.fid_tcp).rotation
+        self.sensor.sample(self._gw @ (rot.T @ self._mg))
 
     # --------------------------------------------------------------------------- physics
     def step(self) -> None:
@@ -118,49 +125,54 @@ class Arm:
         m, d = plant.model, plant.data
         q, v = plant.q, plant.v
         pin.forwardKinematics(m, d, q, v)
-        o = pin.updateFramePlacement(m, d, self.fid0)
-        rot = o.rotation
-        p0 = o.translation
+        o = pin.updateFramePlacement(m, d, self.fid_tcp)
+        rot = o.rotation  # TCP frame; its z is the tool z
         res = None
         tau_ext = None
-        if self.contact is not None:
-            p_tcp = p0 + rot @ self._tcp_xyz
-            z_tool = rot @ self._z_tool_local
-            if self.contact.gap(p_tcp, z_tool) < 0.0:
+        contact = self.contact
+        if contact is not None:
+            p_tcp = o.translation
+            z_tool = rot[:, 2]
+            if contact.gap(p_tcp, z_tool) < 0.0:
+                o0 = pin.updateFramePlacement(m, d, self.fid0)
                 vel = pin.getFrameVelocity(m, d, self.fid0, LWA)
-                res = self.contact.force(p_tcp, z_tool, p0, vel.linear, vel.angular)
+                res = contact.force(p_tcp, z_tool, o0.translation, vel.linear, vel.angular)
+        # F/T sensor: the tool's weight (always) and the contact (below), tool0 frame
+        w = self._gw @ (rot.T @ self._mg)
         if res is not None:
-            f, pc = res
-            jac = pin.computeFrameJacobian(m, d, q, self.fid0, LWA)
-            wrench = np.concatenate([f, _cross(pc - p0, f)])
-            tau_ext = jac.T @ wrench
-            self.tau_ext = tau_ext
-            self.contact_force = f
-            self.in_contact = True
-            fn = float(np.linalg.norm(f))
-            self.max_contact_force = max(self.max_contact_force, fn)
-            if self.motors_on:
-                why = self.supervisor.collision(fn, tau_ext)
-                if why is not None:
-                    self.protective_stop(why, collision=True)
+            self._contact_step(res, w)
+            tau_ext = self.tau_ext
         elif self.in_contact:
             self.in_contact = False
             self.tau_ext = np.zeros(6)
             self.contact_force = np.zeros(3)
-        # F/T sensor (true wrench: gravity of the tool + contact)
-        fg = rot.T @ (self._mass * self._grav_b)
-        w = self._gw @ fg
-        if res is not None:
-            f, pc = res
-            w[:3] += rot.T @ f
-            w[3:] += rot.T @ _cross(pc - p0, f)
         self.sensor.sample(w)
         if self.motors_on:
             self.motion.tick(q)
             volts = self.servo.update(q, v, self.motion.q_sp, self.motion.v_sp)
         else:
-            volts = np.zeros(6)
+            volts = self._zero
         plant.step(volts, tau_ext)
+
+    def _contact_step(self, res: tuple[F64, F64], w: F64) -> None:
+        m, d = self.plant.model, self.plant.data
+        f, pc = res
+        o0 = d.oMf[self.fid0]
+        p0, r0 = o0.translation, o0.rotation
+        jac = pin.computeFrameJacobian(m, d, self.plant.q, self.fid0, LWA)
+        moment = _cross(pc - p0, f)
+        self.tau_ext = jac[:3].T @ f + jac[3:].T @ moment
+        self.contact_force = f
+        self.in_contact = True
+        w[:3] += r0.T @ f
+        w[3:] += r0.T @ moment
+        fn = float(np.linalg.norm(f))
+        if fn > self.max_contact_force:
+            self.max_contact_force = fn
+        if self.motors_on:
+            why = self.supervisor.collision(fn, self.tau_ext)
+            if why is not None:
+                self.protective_stop(why, collision=True)
 
     def protective_stop(self, reason: str, *, collision: bool) -> None:
         self.motors_on = False
@@ -201,7 +213,7 @@ class Arm:
             planned_joints=q_sp,
             planned_position=plan.translation.copy(),
             planned_quaternion=_quat(plan.rotation),
-            measured_force=self.sensor.reading.copy(),
+            measured_force=self.sensor.read().copy(),
             motors_on=self.motors_on,
             mci=self.motion.mci,
             collision=self.collision,

@@ -75,23 +75,27 @@ class CellConfig(_Strict):
 class MotionConfig(_Strict):
     """The EGM motion layer (EGMActJoint/EGMActPose and EGMRunJoint/EGMRunPose arguments)."""
 
-    gain_k: float = Field(5.0, ge=0.0, le=20.0)  # 1/s, position gain (ABB: 0..20, default 5)
-    filter_hz: float = Field(20.0, ge=0.0, le=100.0)  # reference LP cut-off; 0 = no filter
-    ramp_in_s: float = Field(0.5, ge=0.0)  # gain ramps 0 -> 1 over this time at session start
-    pos_corr_gain: float = Field(1.0, ge=0.0, le=1.0)  # 0 = pure speed control
+    gain_k: float = Field(
+        default=5.0, ge=0.0, le=20.0
+    )  # 1/s, position gain (ABB: 0..20, default 5)
+    filter_hz: float = Field(default=20.0, ge=0.0, le=100.0)  # reference LP cut-off; 0 = no filter
+    ramp_in_s: float = Field(
+        default=0.5, ge=0.0
+    )  # gain ramps 0 -> 1 over this time at session start
+    pos_corr_gain: float = Field(default=1.0, ge=0.0, le=1.0)  # 0 = pure speed control
     pose_frame: Literal["world", "base"] = "world"  # frame of pose targets and TCP feedback
-    ik_max_iter: int = Field(30, ge=1, le=200)
-    ik_tol_m: float = Field(1e-6, gt=0.0)
+    ik_max_iter: int = Field(default=30, ge=1, le=200)
+    ik_tol_m: float = Field(default=1e-6, gt=0.0)
 
 
 class FtSensorConfig(_Strict):
     """6-axis F/T sensor at the flange. Defaults: an ATI Gamma class lab sensor."""
 
-    noise_force_std: float = Field(0.05, ge=0.0)  # N, per reading (ATI Gamma ~ 1/40 N res.)
-    noise_torque_std: float = Field(0.002, ge=0.0)  # N·m, per reading
+    noise_force_std: float = Field(default=0.05, ge=0.0)  # N, per reading (ATI Gamma ~ 1/40 N res.)
+    noise_torque_std: float = Field(default=0.002, ge=0.0)  # N·m, per reading
     bias: Vec6 = [0.3, -0.2, 0.5, 0.01, -0.01, 0.005]  # N, N·m: an un-tared sensor's offset
-    lowpass_hz: float = Field(200.0, ge=0.0)  # first-order LP on the signal; 0 = none
-    delay_s: float = Field(0.002, ge=0.0, le=0.1)  # transport/processing delay of a sample
+    lowpass_hz: float = Field(default=200.0, ge=0.0)  # first-order LP on the signal; 0 = none
+    delay_s: float = Field(default=0.002, ge=0.0, le=0.1)  # transport/processing delay of a sample
 
 
 class ContactConfig(_Strict):
@@ -103,17 +107,19 @@ class ContactConfig(_Strict):
     """
 
     kind: Literal["rigid", "deformable", "none"] = "rigid"
-    stiffness: float = Field(1.0e5, gt=0.0)  # N/m
-    damping: float = Field(800.0, ge=0.0)  # N·s/m along the normal (only while pressing)
-    friction_mu: float = Field(0.15, ge=0.0, le=2.0)  # Coulomb coefficient, tip on surface
-    friction_v_eps: float = Field(1e-3, gt=0.0)  # m/s, regularisation speed of the friction
+    stiffness: float = Field(default=1.0e5, gt=0.0)  # N/m
+    damping: float = Field(default=800.0, ge=0.0)  # N·s/m along the normal (only while pressing)
+    friction_mu: float = Field(default=0.15, ge=0.0, le=2.0)  # Coulomb coefficient, tip on surface
+    friction_v_eps: float = Field(default=1e-3, gt=0.0)  # m/s, regularisation speed of the friction
 
 
 class SupervisionConfig(_Strict):
-    collision_force_n: float = Field(150.0, gt=0.0)  # |contact force| -> protective stop
-    collision_torque_nm: float = Field(300.0, gt=0.0)  # |J^T F| on any joint -> stop
-    joint_margin_rad: float = Field(0.01, ge=0.0)  # measured q beyond limit + margin -> stop
-    speed_factor: float = Field(1.1, ge=1.0)  # measured |dq| > factor * limit -> stop
+    collision_force_n: float = Field(default=150.0, gt=0.0)  # |contact force| -> protective stop
+    collision_torque_nm: float = Field(default=300.0, gt=0.0)  # |J^T F| on any joint -> stop
+    joint_margin_rad: float = Field(
+        default=0.01, ge=0.0
+    )  # measured q beyond limit + margin -> stop
+    speed_factor: float = Field(default=1.1, ge=1.0)  # measured |dq| > factor * limit -> stop
 
 
 class SimArmConfig(_Strict):
@@ -122,18 +128,20 @@ class SimArmConfig(_Strict):
 
 
 class SimConfig(_Strict):
-    cycle_ms: int = Field(4, ge=4, le=400)  # EGM sample period, a multiple of 4 ms
-    physics_hz: int = Field(2000, ge=1000, le=20000)  # integrator and servo (PID) rate
-    comm_timeout_s: float = Field(1.0, gt=0.0)  # no sensor message this long: session ends
+    cycle_ms: int = Field(default=4, ge=4, le=400)  # EGM sample period, a multiple of 4 ms
+    physics_hz: int = Field(default=2000, ge=1000, le=20000)  # integrator and servo (PID) rate
+    comm_timeout_s: float = Field(default=1.0, gt=0.0)  # no sensor message this long: session ends
     auto_restart: bool = True  # start a new session after `restart_delay_s`
-    restart_delay_s: float = Field(1.0, ge=0.0)
-    lockstep_timeout_s: float = Field(0.5, gt=0.0)  # lockstep: advance anyway after this wait
+    restart_delay_s: float = Field(default=1.0, ge=0.0)
+    lockstep_timeout_s: float = Field(
+        default=0.5, gt=0.0
+    )  # lockstep: advance anyway after this wait
     sensor_host: str = "127.0.0.1"  # the service's address (port: [[cell.arms]].egm_port)
     seed: int = 0
-    motion: MotionConfig = MotionConfig()
-    ft: FtSensorConfig = FtSensorConfig()
-    contact: ContactConfig = ContactConfig()
-    supervision: SupervisionConfig = SupervisionConfig()
+    motion: MotionConfig = Field(default_factory=MotionConfig)
+    ft: FtSensorConfig = Field(default_factory=FtSensorConfig)
+    contact: ContactConfig = Field(default_factory=ContactConfig)
+    supervision: SupervisionConfig = Field(default_factory=SupervisionConfig)
     arms: list[SimArmConfig] = Field(min_length=1)
 
     @field_validator("cycle_ms")

@@ -49,7 +49,7 @@ class PlaneContact:
 
     def gap(self, p_tcp: F64, z_tool: F64) -> float:
         """Signed distance of the tip sphere from the plane [m] (negative = penetration)."""
-        return float(self.normal @ p_tcp) - self.r * float(self.normal @ z_tool) - self._offset
+        return float(self.normal @ (p_tcp - self.r * z_tool)) - self._offset
 
     def force(
         self, p_tcp: F64, z_tool: F64, p_flange: F64, v_flange: F64, w_flange: F64

@@ -6,7 +6,7 @@ with normal n reads +F n (rotated into tool0). At rest in free space it reads th
 m g (pointing down in the world), so it changes with orientation; inertial forces of the tool
 are neglected (quasi-static). Then: first-order low-pass (the sensor's filter), a pure delay,
 then a constant bias and white noise per reading (std as configured = std of a reading).
-Sampled once per physics step; the newest delayed sample is what EGM reports.
+Sampled every physics step; read (with fresh noise) once per EGM cycle for the feedback.
 """
 
 from __future__ import annotations
@@ -19,41 +19,67 @@ from numpy.typing import NDArray
 from sim_robot.config import FtSensorConfig
 
 F64 = NDArray[np.float64]
-_BLOCK = 4096
 
 
 class FtSensor:
+    """`sample` once per physics step (cheap: stores the row); `read` once per cycle filters the
+    stored block in one matrix product, applies the delay and adds bias and noise."""
+
+    _CAP = 64
+
     def __init__(self, cfg: FtSensorConfig, dt: float, rng: np.random.Generator) -> None:
-        self._alpha = (
-            1.0 - math.exp(-2.0 * math.pi * cfg.lowpass_hz * dt) if cfg.lowpass_hz else 1.0
-        )
+        self._a = 1.0 - math.exp(-2.0 * math.pi * cfg.lowpass_hz * dt) if cfg.lowpass_hz else 1.0
         self._delay = round(cfg.delay_s / dt)
-        self._ring = np.zeros((self._delay + 1, 6))
-        self._head = 0
-        self._state = np.zeros(6)
+        self._x = np.zeros((self._CAP, 6))
+        self._n = 0
+        self._y = np.zeros(6)  # filter state
+        self._hist: F64 | None = None  # last delay+1 filtered samples, oldest first
         self._bias = np.array(cfg.bias, dtype=np.float64)
         self._std = np.array([cfg.noise_force_std] * 3 + [cfg.noise_torque_std] * 3)
         self._rng = rng
-        self._noise = np.zeros((_BLOCK, 6))
-        self._k = _BLOCK
+        self._mats: dict[int, tuple[F64, F64]] = {}
         self.reading = self._bias.copy()
-        self._primed = False
 
     def sample(self, wrench: F64) -> None:
         """Feed the true wrench (tool0 frame) of this step."""
-        if not self._primed:  # start settled, not from zero
-            self._state[:] = wrench
-            self._ring[:] = wrench
-            self._primed = True
-        self._state += self._alpha * (wrench - self._state)
-        self._ring[self._head] = self._state
-        self._head = (self._head + 1) % len(self._ring)
-        if self._k == _BLOCK:
-            self._noise = self._rng.standard_normal((_BLOCK, 6)) * self._std
-            self._k = 0
-        # oldest entry = the sample from `delay` steps ago
-        self.reading = self._ring[self._head] + self._bias + self._noise[self._k]
-        self._k += 1
+        self._x[self._n] = wrench
+        self._n += 1
+        if self._n == self._CAP:
+            self._flush()
+
+    def _filter_mats(self, n: int) -> tuple[F64, F64]:
+        """y_k = (1−a) y_{k−1} + a x_k for k = 0..n−1 as Y = p y_prev + B X."""
+        if n not in self._mats:
+            b = 1.0 - self._a
+            k = np.arange(n)
+            p = b ** (k + 1.0)
+            diff = k[:, None] - k[None, :]
+            bm = np.where(diff >= 0, self._a * b ** np.maximum(diff, 0), 0.0)
+            self._mats[n] = (p[:, None].astype(np.float64), bm.astype(np.float64))
+        return self._mats[n]
+
+    def _flush(self) -> None:
+        n = self._n
+        if n == 0:
+            return
+        x = self._x[:n]
+        if self._hist is None:  # start settled, not from zero
+            self._y[:] = x[0]
+            self._hist = np.repeat(x[:1], self._delay + 1, axis=0)
+        p, bm = self._filter_mats(n)
+        ys = p * self._y + bm @ x
+        self._y[:] = ys[-1]
+        self._hist = np.vstack([self._hist, ys])[-(self._delay + 1) :]
+        self._n = 0
+
+    def read(self) -> F64:
+        """The reading now: the filtered sample from `delay` steps ago, plus bias and noise."""
+        self._flush()
+        if self._hist is None:
+            return self.reading
+        noise = self._rng.standard_normal(6) * self._std
+        self.reading = self._hist[0] + self._bias + noise
+        return self.reading
 
 
 def tool_wrench(

@@ -84,10 +84,16 @@ class MotionLayer:
         self._kgain = cfg.gain_k * cfg.pos_corr_gain
         self.mci = Mci.STOPPED
         self.reason = ""
-        self.q_target = q0.copy()
-        self.v_target = np.zeros(6)
-        self.q_ref = q0.copy()
-        self.v_ref = np.zeros(6)
+        self._tgt = np.zeros((2, 6))  # rows: q_target, q̇_target (views below)
+        self._ref = np.zeros((2, 6))  # rows: q_ref, q̇_ref (filtered)
+        self.q_target, self.v_target = self._tgt[0], self._tgt[1]
+        self.q_ref, self.v_ref = self._ref[0], self._ref[1]
+        self.q_target[:] = q0
+        self.q_ref[:] = q0
+        self._tmp2 = np.zeros((2, 6))
+        self._speed = np.zeros(6)
+        self._nvmax = -vmax
+        self._inv_dt = 1.0 / dt
         self.q_sp = q0.copy()
         self.v_sp = np.zeros(6)
         self.session_t = 0.0
@@ -188,15 +194,24 @@ class MotionLayer:
 
     # ------------------------------------------------------------------ servo rate
     def tick(self, q: F64) -> None:
+        """One servo tick: filter the reference, apply the guidance law, move q_sp."""
         if self.mci != Mci.RUNNING:
             return
-        a = self._alpha
-        self.q_ref += a * (self.q_target - self.q_ref)
-        self.v_ref += a * (self.v_target - self.v_ref)
-        self.session_t += self.dt
-        ramp = self.session_t / self.cfg.ramp_in_s if self.session_t < self.cfg.ramp_in_s else 1.0
-        speed = np.clip(ramp * (self._kgain * (self.q_ref - q) + self.v_ref), -self.vmax, self.vmax)
-        q_sp = self.q_sp + self.dt * speed
-        np.clip(q_sp, self.lower, self.upper, out=q_sp)
-        self.v_sp = (q_sp - self.q_sp) / self.dt
+        ref, tmp = self._ref, self._tmp2
+        np.subtract(self._tgt, ref, out=tmp)
+        tmp *= self._alpha
+        ref += tmp  # rows: q_ref, q̇_ref
+        speed = np.subtract(ref[0], q, out=self._speed)
+        speed *= self._kgain
+        speed += ref[1]
+        if self.session_t < self.cfg.ramp_in_s:
+            self.session_t += self.dt
+            speed *= self.session_t / self.cfg.ramp_in_s
+        np.minimum(speed, self.vmax, out=speed)
+        np.maximum(speed, self._nvmax, out=speed)
+        q_sp = self.q_sp + speed * self.dt
+        np.minimum(q_sp, self.upper, out=q_sp)
+        np.maximum(q_sp, self.lower, out=q_sp)
+        np.subtract(q_sp, self.q_sp, out=self.v_sp)
+        self.v_sp *= self._inv_dt
         self.q_sp = q_sp

@@ -57,7 +57,7 @@ class DriveParams:
     v_eps: float = 1e-3
 
     @property
-    def K_b(self) -> F64:
+    def K_b(self) -> F64:  # noqa: N802 (the paper's symbol)
         return self.K_a
 
     @property

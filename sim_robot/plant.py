@@ -1,4 +1,4 @@
-"""Rigid-body arm (paper eq. 1 and 15) driven by the motors of `motors.py`, integrated at a fixed step.
+"""Rigid-body arm (paper eq. 1, 15) driven by the motors of `motors.py`, fixed-step integrated.
 
 Integrator: semi-implicit (symplectic) Euler with the joint damping treated *implicitly*.
 The voltage-driven motors give every joint a large linear damping D_m = r² K_a K_b / R_a
@@ -68,7 +68,6 @@ class Plant:
         self.dt = dt
         self.q = np.array(q0, dtype=np.float64)
         self.v = np.zeros(model.nv)
-        self.a = np.zeros(model.nv)
         self.locked = False  # brakes on (motors off): joints held still
         self.tau_drive = np.zeros(model.nv)  # last joint torque from the motors [N m]
         self._arm0 = drive.armature.copy()
@@ -81,26 +80,36 @@ class Plant:
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
         self.vmax = model.velocityLimit.copy()
+        self._c2 = self.dt * self._coul_slope
+        self._c1 = self._arm0 + self.dt * (self._d_lin + self._coul_slope)
+        self._tmp = np.zeros(model.nv)
+        self._th = np.zeros(model.nv)
         self._arm[:] = self._arm0
 
     def step(self, volts: F64, tau_ext: F64 | None) -> None:
-        """Advance one step with motor voltages `volts` and external joint torques Jᵀ F."""
-        if self.locked:
-            self.v[:] = 0.0
-            self.a[:] = 0.0
-            return
+        """Advance one step with motor voltages `volts` and external joint torques Jᵀ F.
+
+        In-place numpy on preallocated buffers: this runs 1–2 thousand times per simulated
+        second and Python overhead per operation dominates the cost."""
         v = self.v
-        th = np.tanh(v * self._inv_eps)
-        # τ_drive without the implicit part: b u − D_lin q̇ − τ_c tanh(q̇/ε).
-        tau = self._gain * volts - self._d_lin * v - self._coul * th
-        self.tau_drive = tau
+        if self.locked:
+            v[:] = 0.0
+            return
+        tmp = self._tmp
+        th = np.tanh(np.multiply(v, self._inv_eps, out=tmp), out=self._th)
+        # τ without the implicit part: b u − D_lin q̇ − τ_c tanh(q̇/ε)  (+ Jᵀ F)
+        tau = np.multiply(self._gain, volts, out=self.tau_drive)
+        tau -= np.multiply(self._d_lin, v, out=tmp)
+        tau -= np.multiply(self._coul, th, out=tmp)
         if tau_ext is not None:
             tau = tau + tau_ext
-        self._arm[:] = self._arm0 + self.dt * (self._d_lin + self._coul_slope * (1.0 - th * th))
+        # armature r² J_m + dt (D_lin + τ_c/ε · (1 − tanh²))
+        np.multiply(th, th, out=tmp)
+        tmp *= self._c2
+        np.subtract(self._c1, tmp, out=self._arm)
         a = pin.aba(self.model, self.data, self.q, v, tau)
-        self.a = a
-        self.v = v + self.dt * a
-        self.q = self.q + self.dt * self.v
+        v += np.multiply(a, self.dt, out=tmp)
+        self.q += np.multiply(v, self.dt, out=tmp)
 
     def gravity_torque(self, q: F64) -> F64:
         g: F64 = pin.computeGeneralizedGravity(self.model, self.data, q)

@@ -49,6 +49,9 @@ class JointServo:
     def __init__(self, model: pin.Model, drive: DriveParams, dt: float) -> None:
         self._kp, self._ki, self._kd = factory_gains(model, drive)
         self._vmax = drive.v_max.copy()
+        self._vmin = float(self._vmax.min())
+        self._nkp, self._nki, self._nkd = -self._kp, -self._ki, -self._kd
+        self._tmp = np.zeros(6)
         self._dt = dt
         self._integ = np.zeros(6)
         self.volts = np.zeros(6)
@@ -59,11 +62,16 @@ class JointServo:
 
     def update(self, q: F64, v: F64, q_sp: F64, v_sp: F64) -> F64:
         e = q - q_sp
-        integ = self._integ + e * self._dt
-        u = -(self._kp * e + self._ki * integ + self._kd * (v - v_sp))
-        vmax = self._vmax
-        sat = np.abs(u) > vmax
-        if sat.any():
+        integ = e * self._dt
+        integ += self._integ
+        u = self._nkp * e
+        u += np.multiply(self._nki, integ, out=self._tmp)
+        de = np.subtract(v, v_sp, out=self._tmp)
+        de *= self._nkd
+        u += de
+        if np.abs(u, out=self._tmp).max() > self._vmin:
+            vmax = self._vmax
+            sat = self._tmp > vmax
             # conditional integration: keep the old integral where the output saturates
             integ = np.where(sat & (np.sign(u) == -np.sign(e)), self._integ, integ)
             u = np.clip(u, -vmax, vmax)

@@ -33,8 +33,8 @@ class Supervisor:
 
     def limits(self, q: F64, v: F64) -> str | None:
         """Checked once per cycle."""
-        if np.any(q < self.lower) or np.any(q > self.upper):
+        if (q < self.lower).any() or (q > self.upper).any():
             return "joint_position_limit"
-        if np.any(np.abs(v) > self.vmax):
+        if (np.abs(v) > self.vmax).any():
             return "joint_speed_limit"
         return None

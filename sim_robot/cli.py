@@ -1,0 +1,87 @@
+"""`python -m sim_robot CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]`.
+
+Serves the cell of an experiment file as a simulated closed ABB controller. Prints what it
+serves and where, then one line `READY` once its sockets are up; exits 0 on SIGINT/SIGTERM or
+after `--duration` simulated seconds. `--sensor` overrides the sensor address of the first arm;
+arm i then uses PORT + i.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from sim_robot.cell import Cell
+from sim_robot.config import ConfigError, load_config
+from sim_robot.runner import Stopper, run
+from sim_robot.transport import Endpoint, TransportError, open_transport
+
+
+def _endpoint(text: str) -> Endpoint:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return Endpoint(host, int(port))
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sim_robot", description=__doc__.split("\n")[0])
+    p.add_argument("config", help="experiment file (TOML) with [cell] and [sim]")
+    p.add_argument("--lockstep", action="store_true", help="advance after each reply")
+    p.add_argument("--seed", type=int, default=None, help="noise seed (default: [sim].seed)")
+    p.add_argument("--sensor", type=_endpoint, default=None, help="HOST:PORT of arm 1's sensor")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds, then exit")
+    p.add_argument("--transport", default="egm", help="robot-side transport (default: egm)")
+    p.add_argument("--log-level", default="WARNING")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr)
+    try:
+        cfg, urdf = load_config(args.config)
+    except ConfigError as exc:
+        print(f"sim_robot: {exc}", file=sys.stderr)
+        return 2
+    if args.sensor is not None:
+        sensors = [
+            Endpoint(args.sensor.host, args.sensor.port + i) for i in range(len(cfg.cell.arms))
+        ]
+    else:
+        sensors = [Endpoint(cfg.sim.sensor_host, a.egm_port) for a in cfg.cell.arms]
+    cell = Cell(cfg, str(urdf), seed=args.seed)
+    try:
+        transport = open_transport(args.transport, cfg, sensors)
+    except (TransportError, OSError) as exc:
+        print(f"sim_robot: {exc}", file=sys.stderr)
+        return 2
+    stopper = Stopper()
+    try:
+        mode = "lockstep" if args.lockstep else "real time"
+        seed = cfg.sim.seed if args.seed is None else args.seed
+        print(
+            f"sim_robot: cell {cfg.cell.name}, {len(cell.arms)} arm(s),"
+            f" cycle {cfg.sim.cycle_ms} ms,"
+            f" physics {cfg.sim.physics_hz} Hz, {mode}, seed {seed}, transport {args.transport}"
+        )
+        for line in transport.describe():
+            print(f"sim_robot: {line}")
+        print("READY", flush=True)
+        stats = run(
+            cell, transport, lockstep=args.lockstep, duration_s=args.duration, stopper=stopper
+        )
+    finally:
+        stopper.close()
+        drops = dict(transport.drops)
+        transport.close()
+    rej = {a.name: a.motion.rejected for a in cell.arms if a.motion.rejected}
+    print(
+        f"sim_robot: stopped after {stats.cycles} cycles ({cell.t:.3f} s simulated,"
+        f" {stats.wall_s:.3f} s wall), overruns {stats.overruns},"
+        f" busy {stats.busy_s:.3f} s, lockstep timeouts {stats.lockstep_timeouts}, drops {drops},"
+        f" rejected {rej}",
+        flush=True,
+    )
+    return 0

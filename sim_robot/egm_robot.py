@@ -1,0 +1,112 @@
+"""EGM over UDP, robot side: one socket per arm, `adapters.egm.RobotSession` for the protocol.
+
+As on a real controller the robot is the UDP client and speaks first: every cycle it sends
+EgmRobot to the sensor's address whether or not anything answers, and takes the newest queued
+EgmSensor (other peers' datagrams are dropped as "foreign_peer"). Blocking-free sockets;
+the runner waits on `fileno_list()` with select.
+"""
+
+from __future__ import annotations
+
+import socket
+from collections import Counter
+
+from adapters.egm import CommandReceived, Dropped, MciState, MotorState, RapidState, RobotSession
+from sim_robot.arm import ArmFeedback
+from sim_robot.config import SimFile
+from sim_robot.motion import Command, Mci
+from sim_robot.transport import Endpoint, Received
+
+_MCI = {Mci.ERROR: MciState.ERROR, Mci.STOPPED: MciState.STOPPED, Mci.RUNNING: MciState.RUNNING}
+_MAX_DATAGRAM = 65536
+_MAX_DRAIN = 256  # datagrams per arm per poll: a flood cannot starve the physics
+
+
+class EgmUdpTransport:
+    def __init__(self, cfg: SimFile, sensors: list[Endpoint]) -> None:
+        self.names = [a.name for a in cfg.cell.arms]
+        self.sensors = [(s.host, s.port) for s in sensors]
+        self.socks: list[socket.socket] = []
+        self.sessions: list[RobotSession] = []
+        self._drops: Counter[str] = Counter()
+        try:
+            for host, port in self.sensors:
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self.socks.append(s)
+                s.bind(("0.0.0.0" if host not in ("127.0.0.1", "localhost") else host, 0))
+                s.setblocking(False)
+                addr = (socket.gethostbyname(host), port)
+                self.sessions.append(RobotSession(sensor_addr=addr))
+        except OSError:
+            self.close()
+            raise
+        self.sensors = [(socket.gethostbyname(h), p) for h, p in self.sensors]
+
+    def fileno_list(self) -> list[int]:
+        return [s.fileno() for s in self.socks]
+
+    def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> None:
+        data = self.sessions[arm].build_feedback(
+            now,
+            joints=fb.joints,
+            tcp_position=fb.tcp_position,
+            tcp_quaternion=fb.tcp_quaternion,
+            planned_joints=fb.planned_joints,
+            planned_position=fb.planned_position,
+            planned_quaternion=fb.planned_quaternion,
+            motor_state=MotorState.ON if fb.motors_on else MotorState.OFF,
+            mci_state=_MCI[fb.mci],
+            rapid_state=RapidState.RUNNING if fb.motors_on else RapidState.STOPPED,
+            mci_convergence_met=fb.converged,
+            measured_force=fb.measured_force,
+            fc_active=False,
+            utilization_rate=utilization,
+            collision_triggered=fb.collision,
+        )
+        try:
+            self.socks[arm].sendto(data, self.sensors[arm])
+        except OSError:  # e.g. ICMP port unreachable reported on a later send: keep going
+            self._drops["send_error"] += 1
+
+    def poll(self, now: float) -> Received:
+        n = len(self.socks)
+        replied = [False] * n
+        commands: list[Command | None] = [None] * n
+        for i, (s, session) in enumerate(zip(self.socks, self.sessions, strict=True)):
+            for _ in range(_MAX_DRAIN):
+                try:
+                    data, addr = s.recvfrom(_MAX_DATAGRAM)
+                except BlockingIOError:
+                    break
+                except OSError:  # ICMP errors surface here on Linux
+                    self._drops["recv_error"] += 1
+                    continue
+                for ev in session.receive_datagram(data, addr, now):
+                    if isinstance(ev, CommandReceived):
+                        commands[i] = ev.command
+                        replied[i] = True
+                    elif isinstance(ev, Dropped) and ev.reason != "foreign_peer":
+                        replied[i] = True  # counted by the session; still a reply
+        return Received(replied, commands)
+
+    def restart(self, arm: int) -> None:
+        self.sessions[arm].restart()
+
+    def describe(self) -> list[str]:
+        out = []
+        for name, s, (host, port) in zip(self.names, self.socks, self.sensors, strict=True):
+            lh, lp = s.getsockname()[:2]
+            out.append(f"arm {name}: EGM robot side udp://{lh}:{lp} -> sensor udp://{host}:{port}")
+        return out
+
+    @property
+    def drops(self) -> Counter[str]:
+        total = Counter(self._drops)
+        for s in self.sessions:
+            total.update(s.drops)
+        return total
+
+    def close(self) -> None:
+        for s in self.socks:
+            s.close()
+        self.socks = []
