@@ -42,7 +42,7 @@ def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentPars
     watch = actions.add_parser("watch", help="live view of force, position error and state")
     watch.add_argument("--duration", type=float, help="stop after S seconds")
     watch.add_argument("--count-only", action="store_true", help="print a JSON count summary")
-    client.set_defaults(run=_run_client)
+    client.set_defaults(run=_run_client, handler=_run_client)
 
     router = subparsers.add_parser("router", help="run a zenoh router until SIGINT/SIGTERM")
     router.add_argument("--listen", action="append", help=f"endpoint (default {DEFAULT_ENDPOINT})")
@@ -56,7 +56,7 @@ def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentPars
         metavar="KEY:JSON",
         help="insert a value over the config, as zenohd --cfg (e.g. 'transport/link/tls:{...}')",
     )
-    router.set_defaults(run=_run_router)
+    router.set_defaults(run=_run_router, handler=_run_router)
 
 
 def _run_router(args: argparse.Namespace) -> int:
@@ -97,9 +97,9 @@ def _run_client(args: argparse.Namespace) -> int:
 
 def _command(client: ControlClient, args: argparse.Namespace) -> int:
     if args.action == "set-force":
-        reply = client.set_force(args.newtons)
+        reply = client.set_force(args.newtons, timeout=args.timeout)
     elif args.action == "load-task":
-        reply = client.load_task(args.file.read_text())
+        reply = client.load_task(args.file.read_text(), timeout=args.timeout)
     else:
         reply = client.call(args.action, timeout=args.timeout)
     print(json.dumps(reply, default=str))

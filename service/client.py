@@ -45,14 +45,14 @@ class ControlClient:
             "(daemon not running, or these credentials may not command)",
         }
 
-    def status(self) -> dict[str, Any]:
-        return self.call("status")
+    def status(self, *, timeout: float = 2.0) -> dict[str, Any]:
+        return self.call("status", timeout=timeout)
 
-    def set_force(self, newtons: float) -> dict[str, Any]:
-        return self.call("set_force", {"newtons": newtons})
+    def set_force(self, newtons: float, *, timeout: float = 2.0) -> dict[str, Any]:
+        return self.call("set_force", {"newtons": newtons}, timeout=timeout)
 
-    def load_task(self, toml_text: str) -> dict[str, Any]:
-        return self.call("load_task", {"toml": toml_text})
+    def load_task(self, toml_text: str, *, timeout: float = 2.0) -> dict[str, Any]:
+        return self.call("load_task", {"toml": toml_text}, timeout=timeout)
 
 
 @dataclass
