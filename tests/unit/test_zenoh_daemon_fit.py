@@ -1,0 +1,23 @@
+"""The daemon fits what the zenoh glue expects (checked by mypy, and by name at run time)."""
+
+from __future__ import annotations
+
+import inspect
+
+from service.control_api import ControlApi
+from service.daemon import Daemon
+from service.remote import RemoteControl
+
+
+def _daemon_is_a_control_api(daemon: Daemon) -> ControlApi:
+    return daemon  # mypy: Daemon satisfies the ControlApi protocol
+
+
+def _on_step_is_a_step_listener(daemon: Daemon, remote: RemoteControl) -> None:
+    daemon.listeners.append(remote.on_step)  # mypy: signature matches StateListener
+
+
+def test_daemon_has_every_control_api_method() -> None:
+    wanted = {n for n, _ in inspect.getmembers(ControlApi, inspect.isfunction)}
+    assert wanted <= {n for n, _ in inspect.getmembers(Daemon, inspect.isfunction)}
+    assert {"status", "start_task", "set_force", "load_task"} <= wanted
