@@ -18,6 +18,6 @@ def _on_step_is_a_step_listener(daemon: Daemon, remote: RemoteControl) -> None:
 
 
 def test_daemon_has_every_control_api_method() -> None:
-    wanted = {n for n, _ in inspect.getmembers(ControlApi, inspect.isfunction)}
+    wanted = {n for n, _ in inspect.getmembers(ControlApi, inspect.isfunction) if n[0] != "_"}
     assert wanted <= {n for n, _ in inspect.getmembers(Daemon, inspect.isfunction)}
     assert {"status", "start_task", "set_force", "load_task"} <= wanted
