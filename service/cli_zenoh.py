@@ -123,6 +123,8 @@ def _watch(session: zenoh.Session, args: argparse.Namespace) -> int:
             "daemon_alive": watcher.daemon_alive(),
             "presence_events": len(watcher.presence_events),
         }
+    if not args.count_only:
+        print()  # the live table leaves the cursor on its last line
     print(json.dumps(summary))
     return 0
 
