@@ -3,17 +3,23 @@ no credentials no session; over user/password and over mutual TLS (test-only PKI
 
 from __future__ import annotations
 
+import asyncio
 import json
 import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zenoh
 
+from adapters.egm.messages import RobotFeedback
+from adapters.zenoh import keys
 from adapters.zenoh.config import SessionSettings, open_session
+from adapters.zenoh.robot_codec import decode_target, encode_feedback
 from service.client import ControlClient, StateWatcher
+from service.links import LinkSettings, make_link
 from tests.integration.zenoh_procs import (
     PASSWORDS,
     free_port,
@@ -150,3 +156,45 @@ def test_mutual_tls_roles_by_certificate_name(tmp_path: Path) -> None:
         assert last_json(out)["calls"] == [["set_force", 4.0]]
     finally:
         stop(router)
+
+
+async def test_robot_link_through_the_secured_router(secured: str, tmp_path: Path) -> None:
+    """Robot and daemon roles carry the link through the ACL; an observer cannot inject."""
+    password = PASSWORDS["forceplan-daemon"]
+    usrpwd = {"user": "forceplan-daemon", "password": password}
+    auth: dict[str, object] = {"transport": {"auth": {"usrpwd": usrpwd}}}
+    config = write_client_config(tmp_path, "daemon", auth)
+    settings = LinkSettings("cell1", "rob1", "127.0.0.1", 0, (secured,), str(config))
+    link = make_link("zenoh", settings)
+    await link.open()
+    targets: list[bytes] = []
+    feedback_key, target_key = keys.feedback_key("cell1", "rob1"), keys.target_key("cell1", "rob1")
+    try:
+        with open_session(_login(secured, "observer")) as observer:
+            intruder = observer.declare_publisher(feedback_key)
+            for seqno in range(50):
+                intruder.put(encode_feedback(_feedback(seqno)))
+                await asyncio.sleep(0.01)
+            assert await link.next_feedback(0.3) is None, "observer injected robot feedback"
+        with open_session(_login(secured, "forceplan-robot")) as robot:
+            publisher = robot.declare_publisher(feedback_key)
+            robot.declare_subscriber(target_key, lambda s: targets.append(s.payload.to_bytes()))
+            feedback = None
+            for seqno in range(300):
+                publisher.put(encode_feedback(_feedback(seqno)))
+                feedback = await link.next_feedback(0.02)
+                if feedback is not None:
+                    break
+            assert feedback is not None, "robot feedback did not pass the router"
+            for _ in range(100):
+                assert link.send_joint_target(np.full(6, 0.3), None)
+                await asyncio.sleep(0.05)
+                if targets:
+                    break
+            assert targets and decode_target(targets[-1]).joints is not None
+    finally:
+        await link.close()
+
+
+def _feedback(seqno: int) -> RobotFeedback:
+    return RobotFeedback(seqno=seqno, time_ms=None, joints=np.zeros(6))
