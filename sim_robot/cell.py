@@ -6,11 +6,15 @@ Session bookkeeping (comm timeout, auto-restart) is per arm and in simulated tim
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from sim_robot.arm import Arm, ArmFeedback
 from sim_robot.config import SimFile, arm_config
 from sim_robot.motion import Command, Mci
+
+logger = logging.getLogger("sim_robot")
 
 
 class Cell:
@@ -42,29 +46,42 @@ class Cell:
     def step_cycle(self) -> list[int]:
         """Advance one cycle; returns the arms whose EGM session restarted (new seqno 0)."""
         arms = self.arms
+        before = [(a.motion.mci, a.motors_on) for a in arms]
         for _ in range(self.steps):
             for arm in arms:
                 arm.step()
         self.cycle += 1
         self.t = self.cycle * self.cycle_s
         restarted: list[int] = []
-        sim = self.cfg.sim
         for i, arm in enumerate(arms):
-            arm.check_limits()
-            mo = arm.motion
-            if mo.mci == Mci.RUNNING:
-                since = mo.session_started_at if mo.last_msg_at is None else mo.last_msg_at
-                if self.t - since > sim.comm_timeout_s:
-                    mo.stop(self.t, "comm_timeout", error=False)
-            elif (
-                mo.mci == Mci.STOPPED
-                and sim.auto_restart
-                and arm.motors_on
-                and self.t - mo.stopped_at >= sim.restart_delay_s
-            ):
-                mo.start_session(self.t, arm.plant.q)
-                restarted.append(i)
+            self._supervise(i, arm, restarted)
+            if (arm.motion.mci, arm.motors_on) != before[i]:
+                logger.warning(
+                    "t=%.3f %s: MCI %s, motors %s (%s)",
+                    self.t,
+                    arm.name,
+                    arm.motion.mci.name,
+                    "on" if arm.motors_on else "off",
+                    arm.motion.reason or "new session",
+                )
         return restarted
+
+    def _supervise(self, i: int, arm: Arm, restarted: list[int]) -> None:
+        sim = self.cfg.sim
+        arm.check_limits()
+        mo = arm.motion
+        if mo.mci == Mci.RUNNING:
+            since = mo.session_started_at if mo.last_msg_at is None else mo.last_msg_at
+            if self.t - since > sim.comm_timeout_s:
+                mo.stop(self.t, "comm_timeout", error=False)
+        elif (
+            mo.mci == Mci.STOPPED
+            and sim.auto_restart
+            and arm.motors_on
+            and self.t - mo.stopped_at >= sim.restart_delay_s
+        ):
+            mo.start_session(self.t, arm.plant.q)
+            restarted.append(i)
 
     def feedback(self, i: int) -> ArmFeedback:
         return self.arms[i].feedback()

@@ -65,3 +65,46 @@ def surface_target(arm: Arm, cell: Cell, depth: float) -> F64:
 def run(cell: Cell, seconds: float) -> None:
     for _ in range(round(seconds / cell.cycle_s)):
         cell.step_cycle()
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def dump_toml(raw: dict[str, Any], prefix: str = "") -> str:
+    """A minimal TOML writer for experiment files (tables, arrays of tables, scalars, lists)."""
+    lines: list[str] = []
+    tables: list[tuple[str, Any]] = []
+    for k, v in raw.items():
+        if isinstance(v, dict) or (isinstance(v, list) and v and isinstance(v[0], dict)):
+            tables.append((k, v))
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in tables:
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            lines.append(f"\n[{name}]")
+            lines.append(dump_toml(v, name + "."))
+        else:
+            for item in v:
+                lines.append(f"\n[[{name}]]")
+                lines.append(dump_toml(item, name + "."))
+    return "\n".join(x for x in lines if x)
+
+
+def write_config(path: Path, overrides: dict[str, Any] | None = None) -> Path:
+    """exp1 with overrides, written to `path` with an absolute URDF path; for subprocess tests."""
+    raw = copy.deepcopy(load_raw())
+    if overrides:
+        _merge(raw, overrides)
+    raw["cell"]["urdf"] = str((EXP1.parent / raw["cell"]["urdf"]).resolve())
+    path.write_text(dump_toml(raw) + "\n")
+    return path
