@@ -297,7 +297,7 @@ class ArmController:
         if sup.state in (State.IDLE, State.DONE, State.FAULT):
             return x_0, f_d
         limited = sup.limit_step(self.x_d, x_d, max(dt, 1e-3))
-        if not np.allclose(limited, x_d):
+        if limited is not x_d:
             self._count("reference_rate_limited")
         problem = sup.outside_workspace(limited)
         if problem:

@@ -202,7 +202,6 @@ class Daemon:
         print("READY", flush=True)
 
     async def _loop(self, recorder: Recorder) -> None:
-        loop = asyncio.get_running_loop()
         timeout = self.config.safety.feedback_timeout
         last_progress = 0.0
         have_feedback = False
@@ -217,7 +216,7 @@ class Daemon:
                     for link in self.links.values()
                 )
             )
-            received = loop.time()
+            received = time.perf_counter()
             arrivals = [a for a in (link.arrival_time() for link in self.links.values()) if a]
             first_arrival = min(arrivals, default=received)
             if any(fb is None for fb in feedbacks):
@@ -238,7 +237,7 @@ class Daemon:
                     link.send_pose_target(out.position, out.quaternion, out.cartesian_speeds)
                 else:
                     link.send_joint_target(out.joints, out.joint_speeds)
-            latency = loop.time() - first_arrival
+            latency = time.perf_counter() - first_arrival
             for name, out in outputs.items():
                 controller = self.controllers[name]
                 recorder.write_cycle(_record(name, out, latency))

@@ -52,7 +52,7 @@ class ForceLaw:
         integral = self.integral + e * dt
         correction = self.kp * e + self.ki * integral
         clamped = self._clamp(correction)
-        self.saturated = not np.allclose(clamped, correction)
+        self.saturated = clamped is not correction
         if self.saturated:
             # Back-calculate: keep the integral at the value that produces the bound.
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -62,6 +62,7 @@ class ForceLaw:
         return clamped.copy()
 
     def _clamp(self, correction: FloatArray) -> FloatArray:
+        """`correction` itself when within the bound, else a scaled copy."""
         norm = float(np.linalg.norm(correction))
         if norm <= self.max_correction:
             return correction

@@ -52,9 +52,7 @@ class EgmLink:
         return self._endpoint.drops
 
     def arrival_time(self) -> float | None:
-        if self._endpoint is None or self._endpoint.latest is None:
-            return None
-        return self._endpoint.latest.now
+        return None if self._endpoint is None else self._endpoint.latest_arrival_perf
 
 
 register_link("egm", EgmLink)

@@ -62,7 +62,7 @@ class RobotLink(Protocol):
         ...
 
     def arrival_time(self) -> float | None:
-        """Event-loop time (`loop.time()`) at which the newest returned feedback arrived."""
+        """`time.perf_counter()` at which the newest returned feedback arrived."""
         ...
 
 

@@ -73,7 +73,7 @@ class Supervisor:
 
     def limit_step(self, previous: FloatArray, proposed: FloatArray, dt: float) -> FloatArray:
         """Rate-limit the reference: at most max_reference_step per step and
-        max_reference_speed · dt."""
+        max_reference_speed · dt. Returns `proposed` itself when it is within the limits."""
         step = proposed - previous
         bound = min(self.safety.max_reference_step, self.safety.max_reference_speed * dt)
         length = float(np.linalg.norm(step))

@@ -25,6 +25,7 @@ from service.config import (
     RampForce,
     SinusoidTrajectory,
 )
+from service.vec import cross3
 
 FloatArray = NDArray[np.float64]
 
@@ -51,7 +52,7 @@ def _primitive(
         case CircleTrajectory(center=c, radius=r, period=period, axis_1=a1):
             e1 = _vec(a1) - float(np.dot(a1, normal)) * normal
             e1 /= np.linalg.norm(e1)
-            e2 = np.cross(normal, e1)
+            e2 = cross3(normal, e1)
             w = 2.0 * math.pi / period
             position = _vec(c) + r * math.sin(w * tau) * e1 + r * math.cos(w * tau) * e2
             velocity = r * w * (math.cos(w * tau) * e1 - math.sin(w * tau) * e2)

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from service.vec import cross3
+
 __all__ = ["ToolLoad", "WrenchProcessor"]
 
 FloatArray = NDArray[np.float64]
@@ -114,7 +116,7 @@ class WrenchProcessor:
 
     def _tool_wrench(self, R: FloatArray) -> FloatArray:
         f = R.T @ self._weight_world
-        return np.concatenate((f, np.cross(self._tool.com, f)))
+        return np.concatenate((f, cross3(self._tool.com, f)))
 
     def tare(self, raw: ArrayLike, R_world_sensor: ArrayLike) -> None:
         """Record bias = raw − tool weight at this orientation; restarts the filter.
@@ -180,5 +182,5 @@ class WrenchProcessor:
         if p.shape != (3,):
             raise ValueError(f"p_target_sensor_in_target must have shape (3,), got {p.shape}")
         f = R @ w[:3]
-        n = R @ w[3:] + np.cross(p, f)
+        n = R @ w[3:] + cross3(p, f)
         return np.concatenate((f, n))

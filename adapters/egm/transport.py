@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from types import TracebackType
 from typing import Self
 
@@ -169,6 +170,9 @@ class EgmSensorEndpoint(_Endpoint):
         self.session = session
         self.latest: FeedbackReceived | None = None
         """Newest accepted feedback event (feedback, robot address, arrival time)."""
+        self.latest_arrival_perf: float | None = None
+        """`time.perf_counter()` when the newest feedback arrived (the loop's clock may
+        have only millisecond resolution, too coarse to time a control step)."""
         self._timer: asyncio.TimerHandle | None = None
 
     @classmethod
@@ -207,6 +211,7 @@ class EgmSensorEndpoint(_Endpoint):
         for ev in events:
             if isinstance(ev, FeedbackReceived):
                 self.latest = ev
+                self.latest_arrival_perf = time.perf_counter()
                 self._publish()
 
     def _arm_timer(self) -> None:
