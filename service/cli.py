@@ -21,6 +21,9 @@ def _run(args: argparse.Namespace) -> int:
         exit_when_done=args.exit_when_done,
         progress_json=args.progress_json,
         outer_rate_hz=args.rate,
+        zenoh_connect=tuple(args.zenoh_connect),
+        zenoh_config=Path(args.zenoh_config) if args.zenoh_config else None,
+        state_decimation=args.decimation,
     )
     return run_daemon(config, options)
 
@@ -69,6 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rate", type=float, help="outer-loop rate, Hz (divides 250)")
     run.add_argument("--exit-when-done", action="store_true", help="exit when the task ends")
     run.add_argument("--progress-json", action="store_true", help="print progress as JSON")
+    run.add_argument(
+        "--zenoh-connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="serve commands and publish state through this zenoh router (tcp/HOST:PORT)",
+    )
+    run.add_argument("--zenoh-config", help="zenoh json5 (credentials, TLS) for the daemon")
+    run.add_argument("--decimation", type=int, default=1, help="publish every Nth state")
     run.set_defaults(handler=_run)
 
     sim = sub.add_parser(

@@ -142,11 +142,6 @@ class ArmController:
         self.path = Path(self.config.task.trajectory, origin, self.normal)
         self.forces = ForceSchedule(self.config.task.force)
 
-    def replace_task(self, config: ExperimentConfig) -> None:
-        """Take a new task (same cell); only when idle or done (the daemon checks)."""
-        self.config = config
-        self._load_task()
-
     @property
     def task_time(self) -> float:
         if self.supervisor.state is not State.TRACK:

@@ -13,7 +13,8 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,10 @@ class DaemonOptions:
     exit_when_done: bool = False
     progress_json: bool = False
     outer_rate_hz: float | None = None
+    # Remote control and telemetry over zenoh (off when no endpoint and no config file).
+    zenoh_connect: tuple[str, ...] = ()
+    zenoh_config: Path | None = None
+    state_decimation: int = 1
 
 
 StateListener = Callable[[str, StepOutput, ArmController], None]
@@ -156,8 +161,8 @@ class Daemon:
             raise CommandRejected(str(exc)) from exc
         if config.cell != self.config.cell:
             raise CommandRejected("the new task is for another cell ([cell] differs)")
-        for c in self.controllers.values():
-            c.replace_task(config)
+        # Fresh controllers take the new task, gains and limits; they hold where the robot is.
+        self.controllers = {arm.name: ArmController(config, arm.name) for arm in config.cell.arms}
         self.config = config
 
     def _require_any(self, states: frozenset[State], what: str) -> None:
@@ -185,7 +190,7 @@ class Daemon:
         try:
             for link in self.links.values():
                 await link.open()
-            with Recorder(self.recording_path, meta=meta) as recorder:
+            with Recorder(self.recording_path, meta=meta) as recorder, self._remote(loop):
                 self._announce_ready()
                 await self._loop(recorder)
         finally:
@@ -195,6 +200,34 @@ class Daemon:
                 await link.close()
         faulted = any(c.supervisor.state is State.FAULT for c in self.controllers.values())
         return 1 if faulted else 0
+
+    @contextmanager
+    def _remote(self, loop: asyncio.AbstractEventLoop) -> Iterator[None]:
+        """Serve the ControlApi and publish state over zenoh, when configured."""
+        if not self.options.zenoh_connect and self.options.zenoh_config is None:
+            yield
+            return
+        from adapters.zenoh.config import SessionSettings, open_session
+        from service.remote import serve_control
+
+        settings = SessionSettings(
+            connect=self.options.zenoh_connect, config_path=self.options.zenoh_config
+        )
+        with open_session(settings) as session:
+            remote = serve_control(
+                self,
+                loop,
+                session,
+                self.config.cell.name,
+                tuple(self.controllers),
+                decimation=self.options.state_decimation,
+            )
+            self.listeners.append(remote.on_step)
+            try:
+                yield
+            finally:
+                self.listeners.remove(remote.on_step)
+                remote.close()
 
     def _announce_ready(self) -> None:
         where = ", ".join(f"{arm} on {link.name}" for arm, link in self.links.items())

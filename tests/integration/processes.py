@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +47,8 @@ def running_cell(
     rate: float | None = None,
     exit_when_done: bool = True,
     seed: int = 1,
+    daemon_args: Sequence[str] = (),
+    sim_args: Sequence[str] = (),
 ) -> Iterator[Cell]:
     port = free_udp_port()
     daemon_cmd = [sys.executable, "-m", "service.cli", "run", str(config), "--out", str(out_dir)]
@@ -55,10 +57,12 @@ def running_cell(
         daemon_cmd.append("--exit-when-done")
     if rate is not None:
         daemon_cmd += ["--rate", str(rate)]
+    daemon_cmd += list(daemon_args)
     sim_cmd = [sys.executable, "-m", "sim_robot", str(config), "--seed", str(seed)]
     sim_cmd += ["--sensor", f"127.0.0.1:{port}"]
     if lockstep:
         sim_cmd.append("--lockstep")
+    sim_cmd += list(sim_args)
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "daemon.log", "w") as dlog, open(out_dir / "sim.log", "w") as slog:
         daemon = subprocess.Popen(daemon_cmd, stdout=subprocess.PIPE, stderr=dlog, text=True)

@@ -1,0 +1,75 @@
+"""The real daemon's zenoh face: commands, refusals and state, with the real sim behind it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from adapters.zenoh.config import SessionSettings, open_session
+from service.client import ControlClient, StateWatcher
+
+from .processes import CONFIGS, REPO, running_cell
+from .zenoh_procs import free_port, spawn, stop
+
+pytestmark = pytest.mark.integration
+
+
+def _wait_for_state(client: ControlClient, wanted: str, timeout: float = 60.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        reply = client.status()
+        if reply["ok"] and reply["status"]["arms"]["rob1"]["state"] == wanted:
+            return dict(reply["status"])
+        time.sleep(0.05)
+    pytest.fail(f"rob1 never reached {wanted}")
+
+
+@pytest.mark.timeout(300)
+def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = spawn(["service.cli", "router", "--listen", endpoint])
+    try:
+        config = CONFIGS / "exp1_rigid_circle.toml"
+        daemon_args = ["--zenoh-connect", endpoint]
+        with (
+            running_cell(config, tmp_path, exit_when_done=False, daemon_args=daemon_args),
+            open_session(SessionSettings(connect=(endpoint,))) as session,
+            StateWatcher(session, "cell1", "rob1") as watcher,
+        ):
+            client = ControlClient(session, "cell1")
+            _wait_for_state(client, "track")
+
+            too_much = client.set_force(100.0)
+            assert not too_much["ok"]
+            assert "above the 40 N limit" in too_much["error"]
+            tare = client.call("tare", {})
+            assert not tare["ok"]
+            assert "contact" in tare["error"]
+            start = client.call("start", {})
+            assert not start["ok"]
+            assert "busy" in start["error"]
+            assert client.call("pause", {})["ok"]
+            assert client.call("resume", {})["ok"]
+
+            time.sleep(0.5)
+            stats = watcher.snapshot()["rob1"]
+            assert stats.received > 50
+            assert watcher.daemon_alive()
+
+            cli = subprocess.run(
+                [sys.executable, "-m", "service.cli", "client", "--connect", endpoint, "stop"],
+                cwd=REPO,
+                capture_output=True,
+                text=True,
+                timeout=30,
+            )
+            assert cli.returncode == 0, cli.stdout + cli.stderr
+            status = _wait_for_state(client, "done")
+            assert status["arms"]["rob1"]["fault"] is None
+    finally:
+        stop(router)
