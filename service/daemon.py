@@ -186,6 +186,9 @@ class Daemon:
             "arms": list(self.controllers),
             "config_text": self.config.text,
             "config_path": str(self.config.source),
+            "surface_normal": list(self.config.cell.surface.normal)
+            if self.config.cell.surface
+            else None,
         }
         try:
             for link in self.links.values():

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from rich.table import Table
 
 from service.telemetry import CycleTable
@@ -102,8 +102,17 @@ PAPER_TABLE1: dict[str, list[Index]] = {
 }
 
 
-def exp1_indexes(rec: CycleTable, *, window: tuple[float, float] | None = None) -> list[Index]:
+def exp1_indexes(
+    rec: CycleTable,
+    *,
+    window: tuple[float, float] | None = None,
+    normal: NDArray[np.float64] | None = None,
+) -> list[Index]:
     """Experiment 1: ``e`` = ‖x − x_0‖ (mm) and ``e_fz`` = f_d,z − f_z (N, contact normal).
+
+    With the surface ``normal``, ``e`` is also split into ``e_t``, the in-plane (tracking)
+    part, and ``e_n``, the signed normal part (negative: below the undeformed surface — the
+    contact's compliance under the force, not a tracking error). Neither is in the paper.
 
     Uses the samples in state ``track`` (and ``window[0] <= t <= window[1]`` if given); rows
     with non-finite values are left out. Raises ``ValueError`` if no sample remains.
@@ -123,10 +132,19 @@ def exp1_indexes(rec: CycleTable, *, window: tuple[float, float] | None = None) 
     if not np.any(mask):
         where = "" if window is None else f" in window {window}"
         raise ValueError(f"no finite samples in state {TRACK_STATE!r}{where}")
-    return [
+    indexes = [
         index("e", np.linalg.norm(e_vec[mask], axis=1), "mm", reference=x0_mm[mask]),
         index("e_fz", e_fz[mask], "N", reference=fdz[mask]),
     ]
+    if normal is not None:
+        n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+        e_n = e_vec[mask] @ n
+        e_t = np.linalg.norm(e_vec[mask] - np.outer(e_n, n), axis=1)
+        indexes += [
+            index("e_t", e_t, "mm", reference=x0_mm[mask]),
+            index("e_n", e_n, "mm"),
+        ]
+    return indexes
 
 
 def _clean(v: float) -> float | None:

@@ -74,7 +74,10 @@ def report(mcap_path: Path, out_dir: Path | None = None) -> ReportResult:
             raise ValueError(f"{mcap_path}: no cycles for arm {arm!r}")
         table = rec.cycles[arm]
         window = _window(rec.meta)
-        indexes = exp1_indexes(table, window=window)
+        normal = rec.meta.get("surface_normal")
+        indexes = exp1_indexes(
+            table, window=window, normal=None if normal is None else np.asarray(normal, float)
+        )
         plots = plot_exp1(table, out)
         track = table.state == "track"
         extra["samples_track"] = int(track.sum())

@@ -220,3 +220,16 @@ def test_report_end_to_end(tmp_path: Path) -> None:
     console = Console(width=200, record=True, color_system=None)
     print_report(result, console)
     assert "0.9040" in console.export_text()
+
+
+def test_exp1_split_into_in_plane_and_normal_parts() -> None:
+    table, pos_err, _ = synthetic_exp1()
+    window = (3.0, 15.0)
+    sel = (table.t >= window[0]) & (table.t <= window[1])
+    # The synthetic error is d (0.6, 0, 0.8): with normal (0, 0, 1) it is 0.8 d normal and
+    # 0.6 d in-plane.
+    *_, e_t, e_n = exp1_indexes(table, window=window, normal=np.array([0.0, 0.0, 2.0]))
+    assert e_t.error == "e_t" and e_n.error == "e_n"
+    assert e_t.rmse == pytest.approx(0.6 * math.sqrt(np.mean(pos_err[sel] ** 2)))
+    assert e_n.mae == pytest.approx(0.8 * np.mean(pos_err[sel]))
+    assert e_n.linf == pytest.approx(0.8 * np.max(pos_err[sel]))
