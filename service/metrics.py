@@ -204,7 +204,7 @@ def comparison_table(
                 f"{ix.linf:.4f}",
                 "—",
                 ix.unit,
-                "no paper value",
+                "—",
             )
             continue
         pairs = [(ix.rmse, ref.rmse), (ix.mae, ref.mae), (ix.linf, ref.linf)]

@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
 from typing import IO
 
 READY_TIMEOUT_S = 60.0
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def free_udp_port() -> int:
@@ -61,3 +68,63 @@ def stop_process(process: subprocess.Popen[str] | None, timeout: float = 15.0) -
     except subprocess.TimeoutExpired:
         process.kill()
         process.wait()
+
+
+@dataclass
+class CellProcesses:
+    """A daemon and a sim serving one cell, both children of this process."""
+
+    daemon: subprocess.Popen[str]
+    sim: subprocess.Popen[str]
+    out_dir: Path
+    port: int
+
+
+@contextmanager
+def running_cell(
+    config: Path,
+    out_dir: Path,
+    *,
+    lockstep: bool = True,
+    rate: float | None = None,
+    transport: str = "egm",
+    exit_when_done: bool = True,
+    seed: int = 1,
+    daemon_args: Sequence[str] = (),
+    sim_args: Sequence[str] = (),
+) -> Iterator[CellProcesses]:
+    """Start the daemon (on a free loopback port) and then the sim pointed at it; both log into
+    `out_dir`, and both are stopped (SIGTERM, then SIGKILL) on the way out."""
+    port = free_udp_port()
+    python = sys.executable
+    daemon_cmd = [python, "-m", "service.cli", "run", str(config), "--out", str(out_dir)]
+    daemon_cmd += ["--port", str(port), "--progress-json", "--transport", transport]
+    if exit_when_done:
+        daemon_cmd.append("--exit-when-done")
+    if rate is not None:
+        daemon_cmd += ["--rate", str(rate)]
+    sim_cmd = [python, "-m", "sim_robot", str(config), "--seed", str(seed)]
+    sim_cmd += ["--sensor", f"127.0.0.1:{port}", "--transport", transport]
+    if lockstep:
+        sim_cmd.append("--lockstep")
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "daemon.log", "w") as daemon_log, open(out_dir / "sim.log", "w") as sim_log:
+        daemon: subprocess.Popen[str] | None = None
+        sim: subprocess.Popen[str] | None = None
+        try:
+            daemon = _spawn([*daemon_cmd, *daemon_args], daemon_log, env)
+            wait_ready(daemon, "the daemon", daemon_log)
+            sim = _spawn([*sim_cmd, *sim_args], sim_log, env)
+            wait_ready(sim, "the sim", sim_log)
+            drain_into(sim.stdout, sim_log)
+            yield CellProcesses(daemon, sim, out_dir, port)
+        finally:
+            stop_process(sim)
+            stop_process(daemon)
+
+
+def _spawn(command: list[str], log: IO[str], env: dict[str, str]) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=log, text=True, env=env, cwd=REPO_ROOT
+    )

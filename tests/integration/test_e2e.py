@@ -20,7 +20,7 @@ from service.theory import (
     predicted_ramp_error,
 )
 
-from .processes import CONFIGS, REPO, running_cell
+from .processes import CONFIGS, REPO, progress, running_cell
 
 pytestmark = pytest.mark.integration
 
@@ -59,8 +59,8 @@ def test_demo_exp1_fast_reaches_the_papers_row(tmp_path: Path) -> None:
 def test_sigterm_mid_task_retracts_holds_and_closes_the_recording(tmp_path: Path) -> None:
     config = CONFIGS / "exp1_rigid_circle.toml"
     with running_cell(config, tmp_path, exit_when_done=False) as cell:
-        for progress in cell.progress():
-            arm = progress["rob1"]
+        for arms in progress(cell):
+            arm = arms["rob1"]
             if arm["state"] == "track" and arm["task_t"] > 3.0:
                 break
         else:

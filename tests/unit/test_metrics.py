@@ -179,7 +179,7 @@ def test_comparison_table_verdicts() -> None:
     lines = {ln.split()[1]: ln for ln in text.splitlines() if ln.startswith("│ e")}
     assert lines["e"].split("│")[-2].strip() == "ours" and "0.9040" in lines["e"]
     assert "ours 1/3" in lines["e_fz"] and "1.8679" in lines["e_fz"]
-    assert "no paper value" in lines["e_other"]
+    assert lines["e_other"].split("│")[-2].strip() == "—"  # not in the paper: no verdict
 
 
 def test_report_end_to_end(tmp_path: Path) -> None:
