@@ -12,6 +12,7 @@ from sim_robot.config import ArmConfig, CellConfig, SimArmConfig, SimConfig
 from sim_robot.contact import PlaneContact
 from sim_robot.ftsensor import FtSensor
 from sim_robot.ik import DlsIk
+from sim_robot.kernel import INTEG, ControllerKernel, build_map
 from sim_robot.motion import Command, Mci, MotionLayer
 from sim_robot.motors import DriveParams
 from sim_robot.plant import GRAVITY, Plant, build_model, rpy_to_matrix
@@ -20,6 +21,7 @@ from sim_robot.supervision import Supervisor
 
 F64 = NDArray[np.float64]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_HALF_DEG = np.deg2rad(0.5)  # EGM's default convergence criterion per joint
 
 
 def _cross(a: F64, b: F64) -> F64:
@@ -64,13 +66,17 @@ class Arm:
         model = build_model(urdf, cell.tool, self.base.rotation)
         self.model = model
         self.plant = Plant(model, self.drive, self.dt, np.array(sim_arm.initial_joints))
-        self.servo = JointServo(model, self.drive, self.dt)
+        self.kernel = ControllerKernel()
+        kx = self.kernel.x
+        self.servo = JointServo(model, self.drive, self.dt, integ=kx[INTEG])
         self.fid0 = model.getFrameId("tool0")
         self.fid_tcp = model.getFrameId("tcp")
+        self.fid_tip = model.getFrameId("tip_centre")
         frame_to_base = (
             pin.SE3.Identity() if sim.motion.pose_frame == "base" else self.base.inverse()
         )
         self.frame_to_base = frame_to_base
+        self._base_to_frame = frame_to_base.inverse()
         self.ik = DlsIk(model, "tcp", sim.motion.ik_max_iter, sim.motion.ik_tol_m)
         self.motion = MotionLayer(
             sim.motion,
@@ -81,7 +87,24 @@ class Arm:
             self.plant.q,
             self.ik,
             frame_to_base,
+            state=kx,
         )
+        kp, ki, kd = self.servo.gains
+        for running in (True, False):
+            self.kernel.maps[running] = build_map(
+                alpha=self.motion.alpha,
+                k=sim.motion.gain_k * sim.motion.pos_corr_gain,
+                dt=self.dt,
+                kp=kp,
+                ki=ki,
+                kd=kd,
+                vmax=self.plant.vmax,
+                lower=self.plant.lower,
+                upper=self.plant.upper,
+                umax=self.servo.v_max,
+                running=running,
+            )
+        self.use_kernel = True  # False: always the per-module path (tests compare both)
         self.supervisor = Supervisor(
             sim.supervision, self.plant.lower, self.plant.upper, self.plant.vmax
         )
@@ -114,10 +137,7 @@ class Arm:
         self.stop_reason = ""
         self.stopped = False
         self.max_contact_force = 0.0
-        # prime the sensor with the tool's weight at the initial pose
-        pin.forwardKinematics(model, self.plant.data, self.plant.q)
-        rot = pin.updateFramePlacement(model, self.plant.data, self.fid_tcp).rotation
-        self.sensor.sample(self._gw @ (rot.T @ self._mg))
+        self.sensor.sample(self._zero)  # no contact at the start
 
     # --------------------------------------------------------------------------- physics
     def step(self) -> None:
@@ -125,36 +145,43 @@ class Arm:
         m, d = plant.model, plant.data
         q, v = plant.q, plant.v
         pin.forwardKinematics(m, d, q, v)
-        o = pin.updateFramePlacement(m, d, self.fid_tcp)
-        rot = o.rotation  # TCP frame; its z is the tool z
         res = None
         tau_ext = None
         contact = self.contact
-        if contact is not None:
-            p_tcp = o.translation
-            z_tool = rot[:, 2]
-            if contact.gap(p_tcp, z_tool) < 0.0:
-                o0 = pin.updateFramePlacement(m, d, self.fid0)
-                vel = pin.getFrameVelocity(m, d, self.fid0, LWA)
-                res = contact.force(p_tcp, z_tool, o0.translation, vel.linear, vel.angular)
-        # F/T sensor: the tool's weight (always) and the contact (below), tool0 frame
-        w = self._gw @ (rot.T @ self._mg)
+        # cheap test first: the tip sphere's centre is a frame of the model
+        if (
+            contact is not None
+            and contact.centre_gap(pin.updateFramePlacement(m, d, self.fid_tip).translation) < 0.0
+        ):
+            o = pin.updateFramePlacement(m, d, self.fid_tcp)
+            o0 = pin.updateFramePlacement(m, d, self.fid0)
+            vel = pin.getFrameVelocity(m, d, self.fid0, LWA)
+            z_tool = o.rotation[:, 2]  # the TCP frame's z is the tool z
+            res = contact.force(o.translation, z_tool, o0.translation, vel.linear, vel.angular)
         if res is not None:
-            self._contact_step(res, w)
+            w = self._contact_step(res)
             tau_ext = self.tau_ext
-        elif self.in_contact:
-            self.in_contact = False
-            self.tau_ext = np.zeros(6)
-            self.contact_force = np.zeros(3)
-        self.sensor.sample(w)
+            self.sensor.sample(w)
+        else:
+            if self.in_contact:
+                self.in_contact = False
+                self.tau_ext = np.zeros(6)
+                self.contact_force = np.zeros(3)
+            self.sensor.sample(self._zero)
         if self.motors_on:
-            self.motion.tick(q)
-            volts = self.servo.update(q, v, self.motion.q_sp, self.motion.v_sp)
+            mo = self.motion
+            volts = None
+            if self.use_kernel and (not mo.ramping or not mo.running):
+                volts = self.kernel.step(mo.running, q, v, mo.v_sp)
+            if volts is None:  # exact per-module path (ramp-in, or a clamp acts)
+                mo.tick(q)
+                volts = self.servo.update(q, v, mo.q_sp, mo.v_sp)
         else:
             volts = self._zero
         plant.step(volts, tau_ext)
 
-    def _contact_step(self, res: tuple[F64, F64], w: F64) -> None:
+    def _contact_step(self, res: tuple[F64, F64]) -> F64:
+        """Jᵀ F for the dynamics, supervision, and the contact wrench in tool0 (returned)."""
         m, d = self.plant.model, self.plant.data
         f, pc = res
         o0 = d.oMf[self.fid0]
@@ -164,8 +191,7 @@ class Arm:
         self.tau_ext = jac[:3].T @ f + jac[3:].T @ moment
         self.contact_force = f
         self.in_contact = True
-        w[:3] += r0.T @ f
-        w[3:] += r0.T @ moment
+        w = np.concatenate([r0.T @ f, r0.T @ moment])
         fn = float(np.linalg.norm(f))
         if fn > self.max_contact_force:
             self.max_contact_force = fn
@@ -173,6 +199,7 @@ class Arm:
             why = self.supervisor.collision(fn, self.tau_ext)
             if why is not None:
                 self.protective_stop(why, collision=True)
+        return w
 
     def protective_stop(self, reason: str, *, collision: bool) -> None:
         self.motors_on = False
@@ -199,12 +226,15 @@ class Arm:
     def feedback(self) -> ArmFeedback:
         m, d = self.model, self.plant.data
         q = self.plant.q.copy()
-        pin.forwardKinematics(m, d, q)
-        tcp = self.frame_to_base.inverse() * pin.updateFramePlacement(m, d, self.fid_tcp)
         q_sp = self.motion.q_sp.copy()
+        to_frame = self._base_to_frame
+        pin.forwardKinematics(m, d, q)
+        tcp_b = pin.updateFramePlacement(m, d, self.fid_tcp)
+        weight = self._gw @ (tcp_b.rotation.T @ self._mg)  # tool weight seen by the sensor
+        tcp = to_frame * tcp_b
         pin.forwardKinematics(m, d, q_sp)
-        plan = self.frame_to_base.inverse() * pin.updateFramePlacement(m, d, self.fid_tcp)
-        conv = bool(np.all(np.abs(q - self.motion.q_target) < np.deg2rad(0.5)))
+        plan = to_frame * pin.updateFramePlacement(m, d, self.fid_tcp)
+        conv = bool((np.abs(q - self.motion.q_target) < _HALF_DEG).all())
         return ArmFeedback(
             joints=q,
             joint_speeds=self.plant.v.copy(),
@@ -213,7 +243,7 @@ class Arm:
             planned_joints=q_sp,
             planned_position=plan.translation.copy(),
             planned_quaternion=_quat(plan.rotation),
-            measured_force=self.sensor.read().copy(),
+            measured_force=self.sensor.read(weight),
             motors_on=self.motors_on,
             mci=self.motion.mci,
             collision=self.collision,

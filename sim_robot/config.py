@@ -129,13 +129,12 @@ class SimArmConfig(_Strict):
 
 class SimConfig(_Strict):
     cycle_ms: int = Field(default=4, ge=4, le=400)  # EGM sample period, a multiple of 4 ms
-    physics_hz: int = Field(default=2000, ge=1000, le=20000)  # integrator and servo (PID) rate
+    physics_hz: int = Field(default=1000, ge=1000, le=20000)  # integrator and servo (PID) rate
     comm_timeout_s: float = Field(default=1.0, gt=0.0)  # no sensor message this long: session ends
     auto_restart: bool = True  # start a new session after `restart_delay_s`
     restart_delay_s: float = Field(default=1.0, ge=0.0)
-    lockstep_timeout_s: float = Field(
-        default=0.5, gt=0.0
-    )  # lockstep: advance anyway after this wait
+    lockstep_timeout_s: float = Field(default=0.5, gt=0.0)  # lockstep: advance anyway then
+    lockstep_spin_s: float = Field(default=0.002, ge=0.0)  # lockstep: busy-poll this long first
     sensor_host: str = "127.0.0.1"  # the service's address (port: [[cell.arms]].egm_port)
     seed: int = 0
     motion: MotionConfig = Field(default_factory=MotionConfig)

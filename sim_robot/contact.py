@@ -51,6 +51,10 @@ class PlaneContact:
         """Signed distance of the tip sphere from the plane [m] (negative = penetration)."""
         return float(self.normal @ (p_tcp - self.r * z_tool)) - self._offset
 
+    def centre_gap(self, centre: F64) -> float:
+        """Same as `gap`, from the sphere's centre."""
+        return float(self.normal @ centre) - self._offset
+
     def force(
         self, p_tcp: F64, z_tool: F64, p_flange: F64, v_flange: F64, w_flange: F64
     ) -> tuple[F64, F64] | None:

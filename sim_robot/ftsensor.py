@@ -6,6 +6,8 @@ with normal n reads +F n (rotated into tool0). At rest in free space it reads th
 m g (pointing down in the world), so it changes with orientation; inertial forces of the tool
 are neglected (quasi-static). Then: first-order low-pass (the sensor's filter), a pure delay,
 then a constant bias and white noise per reading (std as configured = std of a reading).
+The weight term is added at the reading's pose without filter or delay: it changes with the
+orientation only, far slower than the 200 Hz filter and 2 ms delay.
 Sampled every physics step; read (with fresh noise) once per EGM cycle for the feedback.
 """
 
@@ -22,8 +24,9 @@ F64 = NDArray[np.float64]
 
 
 class FtSensor:
-    """`sample` once per physics step (cheap: stores the row); `read` once per cycle filters the
-    stored block in one matrix product, applies the delay and adds bias and noise."""
+    """`sample` the contact wrench once per physics step (cheap: stores the row); `read` once per
+    cycle filters the stored block in one matrix product, applies the delay, adds the tool's
+    weight, bias and noise."""
 
     _CAP = 64
 
@@ -72,14 +75,14 @@ class FtSensor:
         self._hist = np.vstack([self._hist, ys])[-(self._delay + 1) :]
         self._n = 0
 
-    def read(self) -> F64:
-        """The reading now: the filtered sample from `delay` steps ago, plus bias and noise."""
+    def read(self, weight: F64) -> F64:
+        """The reading now: the filtered contact sample from `delay` steps ago, plus the tool's
+        weight at the current pose (it changes slowly: not filtered or delayed), bias, noise."""
         self._flush()
-        if self._hist is None:
-            return self.reading
         noise = self._rng.standard_normal(6) * self._std
-        self.reading = self._hist[0] + self._bias + noise
-        return self.reading
+        contact = self._hist[0] if self._hist is not None else 0.0
+        self.reading = contact + weight + self._bias + noise
+        return self.reading.copy()
 
 
 def tool_wrench(

@@ -74,7 +74,10 @@ class MotionLayer:
         q0: F64,
         ik: DlsIk,
         frame_to_base: pin.SE3,
+        state: F64 | None = None,
     ) -> None:
+        """`state`: optional (≥6, 6) storage shared with `kernel.ControllerKernel`: rows 0–1
+        q_ref/q̇_ref, 2 q_sp, 4–5 q_target/q̇_target."""
         self.cfg = cfg
         self.dt = dt
         self.lower, self.upper, self.vmax = lower, upper, vmax
@@ -84,8 +87,10 @@ class MotionLayer:
         self._kgain = cfg.gain_k * cfg.pos_corr_gain
         self.mci = Mci.STOPPED
         self.reason = ""
-        self._tgt = np.zeros((2, 6))  # rows: q_target, q̇_target (views below)
-        self._ref = np.zeros((2, 6))  # rows: q_ref, q̇_ref (filtered)
+        x = np.zeros((6, 6)) if state is None else state
+        self._tgt = x[4:6]  # rows: q_target, q̇_target (views below)
+        self._ref = x[0:2]  # rows: q_ref, q̇_ref (filtered)
+        self._q_sp: F64 = x[2]
         self.q_target, self.v_target = self._tgt[0], self._tgt[1]
         self.q_ref, self.v_ref = self._ref[0], self._ref[1]
         self.q_target[:] = q0
@@ -94,7 +99,7 @@ class MotionLayer:
         self._speed = np.zeros(6)
         self._nvmax = -vmax
         self._inv_dt = 1.0 / dt
-        self.q_sp = q0.copy()
+        self._q_sp[:] = q0
         self.v_sp = np.zeros(6)
         self.session_t = 0.0
         self.session_started_at = 0.0
@@ -102,6 +107,24 @@ class MotionLayer:
         self.last_msg_at: float | None = None
         self.messages = 0
         self.rejected: dict[str, int] = {}
+
+    @property
+    def q_sp(self) -> F64:
+        """The PID's set-point (a view: write with `q_sp[:] = ...`)."""
+        return self._q_sp
+
+    @property
+    def alpha(self) -> float:
+        """Reference filter coefficient per servo tick."""
+        return self._alpha
+
+    @property
+    def running(self) -> bool:
+        return self.mci == Mci.RUNNING
+
+    @property
+    def ramping(self) -> bool:
+        return self.session_t < self.cfg.ramp_in_s
 
     # ------------------------------------------------------------------ session (cycle rate)
     def start_session(self, now: float, q: F64) -> None:
@@ -207,11 +230,11 @@ class MotionLayer:
         if self.session_t < self.cfg.ramp_in_s:
             self.session_t += self.dt
             speed *= self.session_t / self.cfg.ramp_in_s
-        np.minimum(speed, self.vmax, out=speed)
+        np.minimum(speed, self.vmax, out=speed)  # (np.clip's wrapper costs 4x a ufunc)
         np.maximum(speed, self._nvmax, out=speed)
-        q_sp = self.q_sp + speed * self.dt
+        q_sp = self._q_sp + speed * self.dt
         np.minimum(q_sp, self.upper, out=q_sp)
         np.maximum(q_sp, self.lower, out=q_sp)
-        np.subtract(q_sp, self.q_sp, out=self.v_sp)
+        np.subtract(q_sp, self._q_sp, out=self.v_sp)
         self.v_sp *= self._inv_dt
-        self.q_sp = q_sp
+        self._q_sp[:] = q_sp

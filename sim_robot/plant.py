@@ -54,6 +54,9 @@ def build_model(urdf: str, tool: ToolConfig, base_rotation: F64) -> pin.Model:
         model.inertias[j6] = model.inertias[j6] + tool0_in_j6.act(inertia_tool)
     tcp = pin.SE3(rpy_to_matrix(tool.tcp_rpy), np.array(tool.tcp_xyz))
     model.addFrame(pin.Frame("tcp", j6, fid, tool0_in_j6 * tcp, pin.FrameType.OP_FRAME))
+    # centre of the tip sphere: TCP − r·z_tool (the TCP is the tip's extreme point along z)
+    centre = tcp * pin.SE3(np.eye(3), np.array([0.0, 0.0, -tool.tip_radius]))
+    model.addFrame(pin.Frame("tip_centre", j6, fid, tool0_in_j6 * centre, pin.FrameType.OP_FRAME))
     model.gravity = pin.Motion(base_rotation.T @ GRAVITY, np.zeros(3))
     return model
 

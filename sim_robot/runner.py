@@ -5,7 +5,9 @@ feedback (same cycle, one channel per arm), then wait:
 - real time: until the next absolute deadline t0 + k·cycle (no drift; if more than 10 cycles
   behind, the schedule is re-based and the overrun counted);
 - lockstep: until every arm's channel has received a datagram since its feedback was sent,
-  or `lockstep_timeout_s` of wall time has passed (then the cycle advances anyway).
+  or `lockstep_timeout_s` of wall time has passed (then the cycle advances anyway). For the
+  first `lockstep_spin_s` it busy-polls the sockets instead of sleeping in select: on a VM an
+  idle vCPU takes ~100–200 µs to wake, more than a whole simulated cycle costs.
 Time inside the cell is simulated time; EGM `tm` is simulated milliseconds.
 """
 
@@ -82,6 +84,7 @@ def run(
     cycle = cell.cycle_s
     end_cycle = None if duration_s is None else round(duration_s / cycle)
     lock_to = cell.cfg.sim.lockstep_timeout_s
+    spin = cell.cfg.sim.lockstep_spin_s
     utilization = 0.0
     wall0 = time.monotonic()
     t0 = wall0
@@ -95,10 +98,14 @@ def run(
         replied = [False] * n
         pending: list[Command | None] = [None] * n
         if lockstep:
-            deadline = time.monotonic() + lock_to
-            got = transport.poll(cell.t)
-            _merge(pending, got.commands, replied, got.replied)
+            now = time.monotonic()
+            deadline = now + lock_to
+            spin_until = now + spin
             while not all(replied):
+                if time.monotonic() < spin_until:  # busy-poll: no sleep/wake-up latency
+                    got = transport.poll(cell.t)
+                    _merge(pending, got.commands, replied, got.replied)
+                    continue
                 left = deadline - time.monotonic()
                 if left <= 0:
                     stats.lockstep_timeouts += 1

@@ -46,14 +46,17 @@ def factory_gains(model: pin.Model, drive: DriveParams) -> tuple[F64, F64, F64]:
 class JointServo:
     """Sealed PID. `update` runs once per servo tick; no clock inside."""
 
-    def __init__(self, model: pin.Model, drive: DriveParams, dt: float) -> None:
+    def __init__(
+        self, model: pin.Model, drive: DriveParams, dt: float, integ: F64 | None = None
+    ) -> None:
+        """`integ`: optional storage for ∫e (shared with `kernel.ControllerKernel`)."""
         self._kp, self._ki, self._kd = factory_gains(model, drive)
         self._vmax = drive.v_max.copy()
         self._vmin = float(self._vmax.min())
         self._nkp, self._nki, self._nkd = -self._kp, -self._ki, -self._kd
         self._tmp = np.zeros(6)
         self._dt = dt
-        self._integ = np.zeros(6)
+        self._integ = np.zeros(6) if integ is None else integ
         self.volts = np.zeros(6)
 
     def reset(self) -> None:
@@ -75,9 +78,17 @@ class JointServo:
             # conditional integration: keep the old integral where the output saturates
             integ = np.where(sat & (np.sign(u) == -np.sign(e)), self._integ, integ)
             u = np.clip(u, -vmax, vmax)
-        self._integ = integ
+        self._integ[:] = integ
         self.volts = u
         return u
+
+    @property
+    def gains(self) -> tuple[F64, F64, F64]:
+        return self._kp, self._ki, self._kd
+
+    @property
+    def v_max(self) -> F64:
+        return self._vmax
 
     @property
     def integral(self) -> F64:

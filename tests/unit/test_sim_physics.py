@@ -25,6 +25,7 @@ def test_servo_meets_assumption_1() -> None:
     cell = make_cell(NO_CONTACT)
     arm = cell.arms[0]
     arm.motion.mci = Mci.STOPPED  # drive the PID's set-point directly
+    arm.use_kernel = False
     q0 = arm.plant.q.copy()
     amp = np.array([0.2, 0.15, 0.15, 0.3, 0.3, 0.5])
     w = 2 * math.pi * 0.5
@@ -32,14 +33,14 @@ def test_servo_meets_assumption_1() -> None:
     for k in range(round(3.0 / arm.dt)):
         t = k * arm.dt
         s = min(1.0, t / 0.5) ** 2
-        arm.motion.q_sp = q0 + amp * math.sin(w * t) * s
-        arm.motion.v_sp = amp * w * math.cos(w * t) * s
+        arm.motion.q_sp[:] = q0 + amp * math.sin(w * t) * s
+        arm.motion.v_sp[:] = amp * w * math.cos(w * t) * s
         arm.step()
         if t > 1.0:
             emax = np.maximum(emax, np.abs(arm.plant.q - arm.motion.q_sp))
     assert np.all(emax < 0.005), emax  # < 0.3° at up to 1.6 rad/s (measured ≤ 0.1°)
-    arm.motion.q_sp = q0.copy()
-    arm.motion.v_sp = np.zeros(6)
+    arm.motion.q_sp[:] = q0
+    arm.motion.v_sp[:] = 0.0
     for _ in range(round(2.0 / arm.dt)):
         arm.step()
     assert np.abs(arm.plant.q - q0).max() < 1e-6
