@@ -275,3 +275,47 @@ def test_broken_config_is_refused(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert "sim.motion.gain_k" in proc.stderr
+
+
+def test_two_arms_two_channels_same_cycle() -> None:
+    """Two arms, one process: each arm's feedback on its own port (PORT, PORT + 1), same tm;
+    lockstep advances when both have answered."""
+    from sim_robot.scenarios import ROOT
+
+    probes: list[EgmProbe] = []
+    for _ in range(20):  # find two consecutive free ports
+        p1 = EgmProbe()
+        try:
+            p2 = EgmProbe(port=p1.port + 1)
+        except OSError:
+            p1.close()
+            continue
+        probes = [p1, p2]
+        break
+    assert probes, "no two consecutive free UDP ports"
+    cfg = ROOT / "configs" / "sim_two_arms.toml"
+    proc = spawn_sim(cfg, probes[0].port, "--lockstep")
+    try:
+        fbs = [p.recv(timeout=10.0) for p in probes]
+        for _ in range(50):
+            assert all(f is not None for f in fbs)
+            assert fbs[0] is not None and fbs[1] is not None
+            assert fbs[0].time_ms == fbs[1].time_ms
+            for p, f in zip(probes, fbs, strict=True):
+                assert f is not None
+                p.send(joints=f.joints)
+            fbs = [p.recv(timeout=10.0) for p in probes]
+        assert fbs[0] is not None and fbs[1] is not None
+        assert fbs[0].time_ms == fbs[1].time_ms == 200
+        assert fbs[0].tcp_position is not None and fbs[1].tcp_position is not None
+        assert fbs[0].tcp_position[0] + fbs[1].tcp_position[0] == pytest.approx(1.8, abs=1e-6)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 0
+        assert "stopped after 50 cycles" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        for p in probes:
+            p.close()
