@@ -108,7 +108,8 @@ class ContactConfig(_Strict):
 
     kind: Literal["rigid", "deformable", "none"] = "rigid"
     stiffness: float = Field(default=1.0e5, gt=0.0)  # N/m
-    damping: float = Field(default=800.0, ge=0.0)  # N·s/m along the normal (only while pressing)
+    # N·s/m along the normal (Kelvin–Voigt); None: stiffness × 8 ms (800 N·s/m at 1e5 N/m)
+    damping: float | None = Field(default=None, ge=0.0)
     friction_mu: float = Field(default=0.15, ge=0.0, le=2.0)  # Coulomb coefficient, tip on surface
     friction_v_eps: float = Field(default=1e-3, gt=0.0)  # m/s, regularisation speed of the friction
 

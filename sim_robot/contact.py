@@ -4,7 +4,9 @@ Geometry (see `[cell.tool]`): the TCP is the tip's extreme point along tool z, s
 centre is c = p_tcp − r z_tool. With the plane through p_0 with unit normal n (out of the
 material), the gap is g = n·(c − p_0) − r and the penetration δ = max(0, −g).
 
-Normal force (on the tool, along +n): F_n = max(0, k δ + c_d δ̇). For `deformable` this is
+Normal force (on the tool, along +n): F_n = max(0, k δ + c_d δ̇) (Kelvin–Voigt; the damping
+makes the force jump by c_d·v at touch-down, and the clamp stops it from pulling). For
+`deformable` this is
 F_e = K_f (x − x_0) (paper eq. 9) plus optional damping; x_0 is the undeformed surface point.
 Tangential: regularised Coulomb F_t = −μ F_n v_t / sqrt(|v_t|² + ε²).
 
@@ -17,8 +19,9 @@ rigid) ~1e6 N/m at the TCP. The series value is dominated by the softest links a
 1e5–1e6 N/m. We take 1e5 N/m, which is also what makes the paper's gains consistent *in mm/N*:
 k_i = 0.03 mm/(N s) = 3e-5 m/(N s), k_p = 2e-7 m/N give (eq. 37) a force rate
 k_i k_f / (1 + k_p k_f) = 3.0/1.02 ≈ 2.9 1/s (τ ≈ 0.34 s) at k_f = 1e5 — stable at 25 Hz and
-matching the paper's figures; in m/N the rate would be 3000 1/s (unstable at 25 Hz), and at
-k_f = 1e6 N/m (mm/N) it is 25 1/s, k·T = 1.0 per 40 ms step: on the edge with the robot's lag.
+matching the paper's figures; in m/N the rate would be 0.03·1e5/(1 + 20) = 143 1/s, i.e.
+5.7 per 40 ms step: unstable at 25 Hz; and at k_f = 1e6 N/m (mm/N) it is 25 1/s, 1.0 per
+step: on the edge once the robot's own lag is added.
 """
 
 from __future__ import annotations
@@ -31,6 +34,10 @@ from numpy.typing import NDArray
 from sim_robot.config import ContactConfig
 
 F64 = NDArray[np.float64]
+# Default contact damping as a relaxation time, c = k·τ: materials' losses scale with their
+# stiffness; 8 ms puts the rigid plane's contact mode (k = 1e5 N/m against the ~20 kg the TCP
+# reflects) near ζ ≈ 0.3, and keeps a soft pad's damping force small next to K_f δ.
+DAMPING_TIME_S = 0.008
 
 
 class PlaneContact:
@@ -41,7 +48,7 @@ class PlaneContact:
         self.normal = np.asarray(normal, dtype=np.float64)
         self.enabled = cfg.kind != "none"
         self.k = cfg.stiffness
-        self.c = cfg.damping
+        self.c = cfg.damping if cfg.damping is not None else DAMPING_TIME_S * cfg.stiffness
         self.mu = cfg.friction_mu
         self.eps2 = cfg.friction_v_eps**2
         self.r = tip_radius
