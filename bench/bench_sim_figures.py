@@ -135,8 +135,8 @@ def deformable() -> list[tuple[float, float]]:
         reading = np.mean([arm.feedback().measured_force for _ in range(200)], axis=0) - free
         print(
             f"3.  deformable K_f = {k_f:.0f} N/m, target {1e3 * depth:.0f} mm deep: contact force"
-            f" {h[-1][1]:.4f} N, F/T reading (minus weight and bias) {np.linalg.norm(reading[:3]):.3f}"
-            f" N; hand calc K_f·δ = {k_f * depth:.4f} N"
+            f" {h[-1][1]:.4f} N, F/T reading (minus weight and bias)"
+            f" {np.linalg.norm(reading[:3]):.3f} N; hand calc K_f·δ = {k_f * depth:.4f} N"
         )
     return hist
 
@@ -162,8 +162,8 @@ def rigid() -> list[tuple[float, float]]:
     stop_t = getattr(arm, "t_stop", float("nan"))
     print(
         f"4b. target 3 mm inside: contact at t = {t_c3:.3f} s, protective stop"
-        f" ({arm.stop_reason}, motors {'on' if arm.motors_on else 'off'}, MCI {arm.motion.mci.name},"
-        f" collision {arm.collision}) at {arm.max_contact_force:.1f} N"
+        f" ({arm.stop_reason}, motors {'on' if arm.motors_on else 'off'},"
+        f" MCI {arm.motion.mci.name}, collision {arm.collision}) at {arm.max_contact_force:.1f} N"
         f" (threshold 150 N), t = {stop_t:.3f} s ({stop_t - t_c3:.3f} s after contact)"
     )
     return h3
@@ -186,7 +186,8 @@ def impact() -> None:
             cell.accept(0, SimpleCommand(joints=q))
             cell.step_cycle()
         res.append(
-            f"{hz} Hz: peak {arm.max_contact_force:.1f} N, then {np.linalg.norm(arm.contact_force):.1f} N"
+            f"{hz} Hz: peak {arm.max_contact_force:.1f} N,"
+            f" then {np.linalg.norm(arm.contact_force):.1f} N"
         )
     print("5.  impact on the rigid plane at ~50 mm/s: " + "; ".join(res))
 
