@@ -58,7 +58,61 @@ def main() -> int:
     print(
         f"cycles {n}, simulated {sim_s:.2f} s in {wall:.2f} s wall: {sim_s / wall:.1f}x real time"
     )
+    compute_only(args.config)
     return 0
+
+
+def compute_only(config: str) -> None:
+    """The same cycles in-process without sockets: physics, feedback, EGM encode, decode."""
+    import logging
+
+    from adapters.egm import SensorCommand, decode_sensor, encode_sensor
+    from sim_robot.cell import Cell
+    from sim_robot.config import load_config
+    from sim_robot.egm_robot import EgmUdpTransport
+    from sim_robot.transport import Endpoint
+
+    logging.disable(logging.WARNING)
+    cfg, urdf = load_config(config)
+    cell = Cell(cfg, str(urdf))
+    tr = EgmUdpTransport(cfg, [Endpoint("127.0.0.1", 9)])  # only its session encodes here
+    reply = encode_sensor(SensorCommand(seqno=0, joints=cell.arms[0].plant.q.copy()))
+    n = 2500
+    t_phys = t_fb = t_enc = t_dec = 0.0
+    for _ in range(n):
+        t0 = time.perf_counter()
+        cell.accept(0, decode_sensor(reply))
+        t1 = time.perf_counter()
+        cell.step_cycle()
+        t2 = time.perf_counter()
+        fb = cell.feedback(0)
+        t3 = time.perf_counter()
+        tr.sessions[0].build_feedback(
+            cell.t,
+            joints=fb.joints,
+            tcp_position=fb.tcp_position,
+            tcp_quaternion=fb.tcp_quaternion,
+            planned_joints=fb.planned_joints,
+            planned_position=fb.planned_position,
+            planned_quaternion=fb.planned_quaternion,
+            measured_force=fb.measured_force,
+            utilization_rate=10.0,
+            collision_triggered=False,
+            mci_convergence_met=True,
+        )
+        t4 = time.perf_counter()
+        t_dec += t1 - t0
+        t_phys += t2 - t1
+        t_fb += t3 - t2
+        t_enc += t4 - t3
+    tr.close()
+    total = t_dec + t_phys + t_fb + t_enc
+    us = 1e6 / n
+    print(
+        f"in-process per cycle: physics {t_phys * us:.0f} us, feedback {t_fb * us:.0f} us,"
+        f" EGM encode {t_enc * us:.0f} us, decode+accept {t_dec * us:.0f} us:"
+        f" {cell.t / total:.0f}x real time without sockets (physics alone {cell.t / t_phys:.0f}x)"
+    )
 
 
 if __name__ == "__main__":
