@@ -43,10 +43,14 @@ class Stopper:
         self._r, self._w = socket.socketpair()
         self._r.setblocking(False)
         self._w.setblocking(False)
-        self._old_fd = signal.set_wakeup_fd(self._w.fileno())
-        self._old = {
-            sig: signal.signal(sig, self._handle) for sig in (signal.SIGINT, signal.SIGTERM)
-        }
+        self._old: dict[int, object] = {}
+        self._old_fd = -1
+        try:  # only possible in the main thread; elsewhere the caller stops us via `stop`
+            self._old_fd = signal.set_wakeup_fd(self._w.fileno())
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        except ValueError:
+            pass
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.stop = True
@@ -63,8 +67,9 @@ class Stopper:
 
     def close(self) -> None:
         for sig, old in self._old.items():
-            signal.signal(sig, old)
-        signal.set_wakeup_fd(self._old_fd)
+            signal.signal(sig, old)  # type: ignore[arg-type]
+        if self._old:
+            signal.set_wakeup_fd(self._old_fd)
         self._r.close()
         self._w.close()
 
