@@ -72,7 +72,8 @@ class FtSensor:
         p, bm = self._filter_mats(n)
         ys = p * self._y + bm @ x
         self._y[:] = ys[-1]
-        self._hist = np.vstack([self._hist, ys])[-(self._delay + 1) :]
+        keep = self._delay + 1
+        self._hist = ys[-keep:] if n >= keep else np.vstack([self._hist, ys])[-keep:]
         self._n = 0
 
     def read(self, weight: F64) -> F64:

@@ -60,7 +60,7 @@ class SimpleCommand:
 
 
 def _finite(x: F64 | None) -> bool:
-    return x is None or bool(np.all(np.isfinite(x)))
+    return x is None or bool(np.isfinite(x).all())
 
 
 class MotionLayer:
@@ -156,10 +156,10 @@ class MotionLayer:
         if self.mci != Mci.RUNNING:
             self._reject("not_running")
             return
-        fields = (cmd.joints, cmd.position, cmd.quaternion, cmd.joint_speeds)
-        if not all(_finite(x) for x in (*fields, cmd.cartesian_speeds)):
-            self._reject("non_finite")  # ignored: it neither moves the arm nor feeds the timeout
-            return
+        for x in (cmd.joints, cmd.position, cmd.quaternion, cmd.joint_speeds, cmd.cartesian_speeds):
+            if not _finite(x):
+                self._reject("non_finite")  # ignored: neither moves the arm nor feeds the timeout
+                return
         self.last_msg_at = now
         self.messages += 1
         q_new: F64 | None = None
@@ -173,7 +173,7 @@ class MotionLayer:
             if q_new is None:
                 return
         if q_new is not None:
-            if np.any(q_new < self.lower) or np.any(q_new > self.upper):
+            if (q_new < self.lower).any() or (q_new > self.upper).any():
                 self.stop(now, "joint_target_out_of_bounds", error=True)
                 return
             self.q_target[:] = q_new
@@ -186,7 +186,7 @@ class MotionLayer:
             tw_b = np.concatenate([r @ tw[:3], r @ tw[3:]])
             v_new = self.ik.joint_speeds(self.q_target, tw_b)
         if v_new is not None:
-            if np.any(np.abs(v_new) > self.vmax):
+            if (np.abs(v_new) > self.vmax).any():
                 self.stop(now, "speed_reference_out_of_bounds", error=True)
                 return
             self.v_target[:] = v_new
