@@ -3,8 +3,10 @@
     .venv/bin/python bench/bench_sim_lockstep.py [--seconds 20] [--config ...]
 
 Spawns `python -m sim_robot CONFIG --lockstep --duration S` as a separate process, answers each
-feedback with its own joints (planned.joints, degrees on the wire) over real loopback UDP, and
-reports simulated seconds per wall second.
+feedback with its own joints (planned.joints, degrees on the wire; raw protobuf, so the client
+costs as little as possible) over real loopback UDP, and reports simulated seconds per wall
+second. Then it runs the same cycles in-process without sockets and splits the cost (physics,
+feedback, EGM encode, decode): on a shared VM the wall-clock factor moves with the load.
 """
 
 from __future__ import annotations
