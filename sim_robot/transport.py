@@ -63,7 +63,10 @@ class TransportError(Exception):
     """The transport cannot be opened (unknown name, bind failure, missing dependency)."""
 
 
-_REGISTRY = {"egm": ("sim_robot.egm_robot", "EgmUdpTransport")}
+_REGISTRY = {
+    "egm": ("sim_robot.egm_robot", "EgmUdpTransport"),
+    "zenoh": ("sim_robot.zenoh_robot", "ZenohRobotTransport"),
+}
 
 
 def open_transport(name: str, cfg: SimFile, sensors: list[Endpoint]) -> RobotTransport:

@@ -25,22 +25,31 @@ from .processes import CONFIGS, REPO, progress, running_cell
 pytestmark = pytest.mark.integration
 
 
-@pytest.mark.timeout(600)
-def test_demo_exp1_fast_reaches_the_papers_row(tmp_path: Path) -> None:
-    out = tmp_path / "run"
+def _demo(out: Path, *extra: str) -> dict[str, dict[str, float]]:
+    """Run `forceplan demo exp1 --fast` as a user would; the indexes of its metrics.json."""
+    command = [sys.executable, "-m", "service.cli", "demo", "exp1", "--fast", "--out", str(out)]
     result = subprocess.run(
-        [sys.executable, "-m", "service.cli", "demo", "exp1", "--fast", "--out", str(out)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=550,
+        [*command, *extra], cwd=REPO, capture_output=True, text=True, timeout=550
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "paper" in result.stdout  # the Table-1-style comparison was printed
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["experiment"] == "exp1"
     assert metrics["outer_rate_hz"] == 25
-    indexes = {index["error"]: index for index in metrics["indexes"]}
+    return {index["error"]: index for index in metrics["indexes"]}
+
+
+@pytest.fixture(scope="module")
+def egm_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, dict[str, float]]]:
+    out = tmp_path_factory.mktemp("demo") / "run"
+    return out, _demo(out)
+
+
+@pytest.mark.timeout(600)
+def test_demo_exp1_fast_reaches_the_papers_row(
+    egm_demo: tuple[Path, dict[str, dict[str, float]]],
+) -> None:
+    out, indexes = egm_demo
     assert indexes["e"]["unit"] == "mm"
     assert indexes["e"]["rmse"] <= 0.904  # the paper's experiment 1 row
     assert indexes["e_fz"]["rmse"] <= 0.586
@@ -53,6 +62,19 @@ def test_demo_exp1_fast_reaches_the_papers_row(tmp_path: Path) -> None:
     table = recording.cycles["rob1"]
     track = table.state == "track"
     assert 59.0 < float(np.ptp(table.t[track])) < 61.0  # one full circle was tracked
+
+
+@pytest.mark.timeout(600)
+def test_demo_exp1_over_zenoh_matches_egm_within_ten_percent(
+    egm_demo: tuple[Path, dict[str, dict[str, float]]], tmp_path: Path
+) -> None:
+    _, over_egm = egm_demo
+    over_zenoh = _demo(tmp_path / "run", "--transport", "zenoh")
+    daemon_log = (tmp_path / "run" / "daemon.log").read_text()
+    assert "zenoh://" in daemon_log  # the robot link really was zenoh
+    for error in ("e", "e_fz"):
+        for norm in ("rmse", "mae", "linf"):
+            assert over_zenoh[error][norm] == pytest.approx(over_egm[error][norm], rel=0.1)
 
 
 @pytest.mark.timeout(300)
