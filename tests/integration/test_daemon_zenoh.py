@@ -73,3 +73,30 @@ def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
             assert status["arms"]["rob1"]["fault"] is None
     finally:
         stop(router)
+
+
+@pytest.mark.timeout(300)
+def test_killed_daemon_disappears_for_a_watching_client(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = spawn(["service.cli", "router", "--listen", endpoint])
+    try:
+        config = CONFIGS / "exp1_rigid_circle.toml"
+        daemon_args = ["--zenoh-connect", endpoint]
+        with (
+            running_cell(config, tmp_path, exit_when_done=False, daemon_args=daemon_args) as cell,
+            open_session(SessionSettings(connect=(endpoint,))) as session,
+            StateWatcher(session, "cell1", "rob1") as watcher,
+        ):
+            deadline = time.monotonic() + 30.0
+            while not watcher.daemon_alive() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert watcher.daemon_alive()
+            cell.daemon.kill()  # no clean shutdown: the router must notice on its own
+            killed = time.monotonic()
+            while watcher.daemon_alive() and time.monotonic() - killed < 5.0:
+                time.sleep(0.01)
+            gone_after = time.monotonic() - killed
+            assert not watcher.daemon_alive()
+            assert gone_after < 2.0
+    finally:
+        stop(router)

@@ -7,11 +7,13 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from service.config import load_experiment
+from service.metrics import exp1_indexes
 from service.telemetry import read_recording
 from service.theory import (
     fit_decay_rate,
@@ -25,7 +27,7 @@ from .processes import CONFIGS, REPO, progress, running_cell
 pytestmark = pytest.mark.integration
 
 
-def _demo(out: Path, *extra: str) -> dict[str, dict[str, float]]:
+def _demo(out: Path, *extra: str) -> dict[str, dict[str, Any]]:
     """Run `forceplan demo exp1 --fast` as a user would; the indexes of its metrics.json."""
     command = [sys.executable, "-m", "service.cli", "demo", "exp1", "--fast", "--out", str(out)]
     result = subprocess.run(
@@ -40,14 +42,14 @@ def _demo(out: Path, *extra: str) -> dict[str, dict[str, float]]:
 
 
 @pytest.fixture(scope="module")
-def egm_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, dict[str, float]]]:
+def egm_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, dict[str, Any]]]:
     out = tmp_path_factory.mktemp("demo") / "run"
     return out, _demo(out)
 
 
 @pytest.mark.timeout(600)
 def test_demo_exp1_fast_reaches_the_papers_row(
-    egm_demo: tuple[Path, dict[str, dict[str, float]]],
+    egm_demo: tuple[Path, dict[str, dict[str, Any]]],
 ) -> None:
     out, indexes = egm_demo
     assert indexes["e"]["unit"] == "mm"
@@ -66,7 +68,7 @@ def test_demo_exp1_fast_reaches_the_papers_row(
 
 @pytest.mark.timeout(600)
 def test_demo_exp1_over_zenoh_matches_egm_within_ten_percent(
-    egm_demo: tuple[Path, dict[str, dict[str, float]]], tmp_path: Path
+    egm_demo: tuple[Path, dict[str, dict[str, Any]]], tmp_path: Path
 ) -> None:
     _, over_egm = egm_demo
     over_zenoh = _demo(tmp_path / "run", "--transport", "zenoh")
@@ -118,3 +120,22 @@ def test_deformable_contact_follows_eq_37_and_eq_39(tmp_path: Path) -> None:
     assert fit.rate == pytest.approx(predicted_decay_rate(kp, ki, kf), rel=0.2)
     steady = mean_force_error(table, t0 + 32.0, t0 + 40.0)
     assert steady == pytest.approx(predicted_ramp_error(0.5, ki, kf), rel=0.2)
+
+
+@pytest.mark.timeout(300)
+def test_pose_targets_with_speed_feedforward_track_as_well(tmp_path: Path) -> None:
+    # The same task, streamed as TCP poses (the robot solves the IK), over a shorter circle.
+    text = (CONFIGS / "exp1_rigid_circle.toml").read_text()
+    urdf = (CONFIGS / "robots" / "irb2400.urdf").resolve()
+    text = text.replace('urdf = "robots/irb2400.urdf"', f'urdf = "{urdf}"')
+    text = text.replace('command_mode = "joint"', 'command_mode = "pose"')
+    text = text.replace("duration = 60.0", "duration = 15.0")
+    config = tmp_path / "exp1_pose.toml"
+    config.write_text(text)
+    with running_cell(config, tmp_path / "run") as cell:
+        assert cell.daemon.wait(timeout=250) == 0
+    table = read_recording(tmp_path / "run" / "run.mcap").cycles["rob1"]
+    e, e_fz = exp1_indexes(table)
+    assert float(np.ptp(table.t[table.state == "track"])) > 14.0
+    assert e.rmse < 0.5  # mm
+    assert e_fz.rmse < 0.5  # N
