@@ -11,13 +11,12 @@ from __future__ import annotations
 import socket
 from collections import Counter
 
-from adapters.egm import CommandReceived, Dropped, MciState, MotorState, RapidState, RobotSession
+from adapters.egm import CommandReceived, Dropped, RobotSession
 from sim_robot.arm import ArmFeedback
 from sim_robot.config import SimFile
-from sim_robot.motion import Command, Mci
-from sim_robot.transport import Endpoint, Received
+from sim_robot.motion import Command
+from sim_robot.transport import Endpoint, Received, feedback_fields
 
-_MCI = {Mci.ERROR: MciState.ERROR, Mci.STOPPED: MciState.STOPPED, Mci.RUNNING: MciState.RUNNING}
 _MAX_DATAGRAM = 65536
 _MAX_DRAIN = 256  # datagrams per arm per poll: a flood cannot starve the physics
 
@@ -46,23 +45,7 @@ class EgmUdpTransport:
         return [s.fileno() for s in self.socks]
 
     def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> None:
-        data = self.sessions[arm].build_feedback(
-            now,
-            joints=fb.joints,
-            tcp_position=fb.tcp_position,
-            tcp_quaternion=fb.tcp_quaternion,
-            planned_joints=fb.planned_joints,
-            planned_position=fb.planned_position,
-            planned_quaternion=fb.planned_quaternion,
-            motor_state=MotorState.ON if fb.motors_on else MotorState.OFF,
-            mci_state=_MCI[fb.mci],
-            rapid_state=RapidState.RUNNING if fb.motors_on else RapidState.STOPPED,
-            mci_convergence_met=fb.converged,
-            measured_force=fb.measured_force,
-            fc_active=False,
-            utilization_rate=utilization,
-            collision_triggered=fb.collision,
-        )
+        data = self.sessions[arm].build_feedback(now, **feedback_fields(fb, utilization))
         try:
             self.socks[arm].sendto(data, self.sensors[arm])
         except OSError:  # e.g. ICMP port unreachable reported on a later send: keep going

@@ -11,11 +11,37 @@ from __future__ import annotations
 import importlib
 from collections import Counter
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
+import numpy as np
+
+from adapters.egm.messages import MciState, MotorState, RapidState
 from sim_robot.arm import ArmFeedback
 from sim_robot.config import SimFile
-from sim_robot.motion import Command
+from sim_robot.motion import Command, Mci
+
+_MCI = {Mci.ERROR: MciState.ERROR, Mci.STOPPED: MciState.STOPPED, Mci.RUNNING: MciState.RUNNING}
+
+
+def feedback_fields(fb: ArmFeedback, utilization: float) -> dict[str, Any]:
+    """One arm's feedback as `adapters.egm.RobotFeedback` fields (SI), without seqno and tm,
+    which each transport's session assigns."""
+    return {
+        "joints": fb.joints,
+        "tcp_position": fb.tcp_position,
+        "tcp_quaternion": fb.tcp_quaternion,
+        "planned_joints": fb.planned_joints,
+        "planned_position": fb.planned_position,
+        "planned_quaternion": fb.planned_quaternion,
+        "motor_state": MotorState.ON if fb.motors_on else MotorState.OFF,
+        "mci_state": _MCI[fb.mci],
+        "rapid_state": RapidState.RUNNING if fb.motors_on else RapidState.STOPPED,
+        "mci_convergence_met": fb.converged,
+        "measured_force": np.asarray(fb.measured_force, dtype=np.float64),
+        "fc_active": False,
+        "utilization_rate": utilization,
+        "collision_triggered": fb.collision,
+    }
 
 
 @dataclass(frozen=True)

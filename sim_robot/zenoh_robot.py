@@ -16,20 +16,18 @@ import threading
 from collections import Counter
 from collections.abc import Callable, Sequence
 
-import numpy as np
 import zenoh
 
-from adapters.egm.messages import MciState, MotorState, RapidState, RobotFeedback
+from adapters.egm.messages import RobotFeedback
 from adapters.zenoh import keys
 from adapters.zenoh._typed import close_session, undeclare
 from adapters.zenoh.config import SessionSettings, open_session
 from adapters.zenoh.robot_codec import LinkDecodeError, decode_target, encode_feedback
 from sim_robot.arm import ArmFeedback
 from sim_robot.config import SimFile
-from sim_robot.motion import Command, Mci
-from sim_robot.transport import Endpoint, Received
+from sim_robot.motion import Command
+from sim_robot.transport import Endpoint, Received, feedback_fields
 
-_MCI = {Mci.ERROR: MciState.ERROR, Mci.STOPPED: MciState.STOPPED, Mci.RUNNING: MciState.RUNNING}
 _QUEUE = 1024  # targets kept between polls, all arms together
 _MSGPACK = zenoh.Encoding("application/msgpack")
 
@@ -84,20 +82,7 @@ class ZenohRobotTransport:
         feedback = RobotFeedback(
             seqno=self._seqno[arm],
             time_ms=round(now * 1000.0) & 0xFFFFFFFF,
-            joints=fb.joints,
-            tcp_position=fb.tcp_position,
-            tcp_quaternion=fb.tcp_quaternion,
-            planned_joints=fb.planned_joints,
-            planned_position=fb.planned_position,
-            planned_quaternion=fb.planned_quaternion,
-            motor_state=MotorState.ON if fb.motors_on else MotorState.OFF,
-            mci_state=_MCI[fb.mci],
-            rapid_state=RapidState.RUNNING if fb.motors_on else RapidState.STOPPED,
-            mci_convergence_met=fb.converged,
-            measured_force=np.asarray(fb.measured_force, dtype=np.float64),
-            fc_active=False,
-            utilization_rate=utilization,
-            collision_triggered=fb.collision,
+            **feedback_fields(fb, utilization),
         )
         self._seqno[arm] = (self._seqno[arm] + 1) & 0xFFFFFFFF
         try:
