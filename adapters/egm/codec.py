@@ -235,10 +235,10 @@ def _values(
         raise EgmDecodeError("too_many_values", f"{name}: {n} values > {limit}")
     if exact is not None and n != exact:
         raise EgmDecodeError("wrong_count", f"{name}: {n} values, need {exact}")
-    a = np.array(rep, dtype=np.float64)
-    if not np.isfinite(a).all():
-        raise EgmDecodeError("non_finite", f"{name}: {a.tolist()}")
-    return _ro(a * scale)
+    values = list(rep)
+    if not all(map(math.isfinite, values)):
+        raise EgmDecodeError("non_finite", f"{name}: {values}")
+    return _ro(np.array(values, dtype=np.float64) * scale)
 
 
 def _finite(x: float, name: str) -> float:
@@ -248,23 +248,24 @@ def _finite(x: float, name: str) -> float:
 
 
 def _position(c: pb.EgmCartesian, name: str) -> FloatArray:
-    a = np.array((c.x, c.y, c.z), dtype=np.float64)
-    if not np.isfinite(a).all():
-        raise EgmDecodeError("non_finite", f"{name}: {a.tolist()}")
-    return _ro(a * _MM)
+    xyz = (c.x, c.y, c.z)
+    if not all(map(math.isfinite, xyz)):
+        raise EgmDecodeError("non_finite", f"{name}: {list(xyz)}")
+    return _ro(np.array((xyz[0] * _MM, xyz[1] * _MM, xyz[2] * _MM)))
 
 
-def _normalised(q: FloatArray, name: str) -> FloatArray:
-    if not np.isfinite(q).all():
-        raise EgmDecodeError("non_finite", f"{name}: {q.tolist()}")
-    norm = float(np.sqrt(q @ q))
+def _normalised(q: FloatArray | tuple[float, ...], name: str) -> FloatArray:
+    values = tuple(float(v) for v in q)
+    if not all(map(math.isfinite, values)):
+        raise EgmDecodeError("non_finite", f"{name}: {list(values)}")
+    norm = math.sqrt(sum(v * v for v in values))
     if not abs(norm - 1.0) <= QUATERNION_TOLERANCE:
         raise EgmDecodeError("bad_quaternion", f"{name}: norm {norm:.6g}")
-    return _ro(q / norm)
+    return _ro(np.array([v / norm for v in values]))
 
 
 def _quaternion(q: pb.EgmQuaternion, name: str) -> FloatArray:
-    return _normalised(np.array((q.u0, q.u1, q.u2, q.u3), dtype=np.float64), name)
+    return _normalised((q.u0, q.u1, q.u2, q.u3), name)
 
 
 def _quaternion_from_euler(e: pb.EgmEuler, name: str) -> FloatArray:
@@ -417,16 +418,20 @@ def decode_sensor(data: bytes | bytearray | memoryview) -> SensorCommand:
 def _vec(
     value: object, name: str, n: int | None, scale: float | FloatArray = 1.0, limit: int = 6
 ) -> list[float]:
-    a = np.asarray(value, dtype=np.float64)
+    a = value if isinstance(value, np.ndarray) else np.asarray(value, dtype=np.float64)
     if a.ndim != 1 or (n is not None and a.shape[0] != n) or a.shape[0] > limit:
         raise ValueError(
             f"{name}: expected shape ({n if n is not None else f'<={limit}'},), got {a.shape}"
         )
-    with np.errstate(over="ignore", invalid="ignore"):
-        a = a * scale
-    if not np.isfinite(a).all():
-        raise ValueError(f"{name}: non-finite value in {a.tolist()}")
-    out: list[float] = a.tolist()
+    # Plain floats: for six values this is several times cheaper than numpy with errstate,
+    # and an overflow becomes inf (caught below) without a warning.
+    values: list[float] = [float(v) for v in a.tolist()]
+    if isinstance(scale, np.ndarray):
+        out = [v * k for v, k in zip(values, scale.tolist(), strict=True)]
+    else:
+        out = [v * scale for v in values]
+    if not all(map(math.isfinite, out)):
+        raise ValueError(f"{name}: non-finite value in {out}")
     return out
 
 
