@@ -199,7 +199,15 @@ class Daemon:
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
-            for link in self.links.values():
+            for name, link in self.links.items():
+                counters = self.controllers[name].counters
+                log.info(
+                    "%s: %d cycles; dropped %s; counted %s",
+                    name,
+                    self.cycles,
+                    link.drops() or "nothing",
+                    counters or "nothing",
+                )
                 await link.close()
         faulted = any(c.supervisor.state is State.FAULT for c in self.controllers.values())
         return 1 if faulted else 0

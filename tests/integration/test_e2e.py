@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -89,9 +90,18 @@ def test_sigterm_mid_task_retracts_holds_and_closes_the_recording(tmp_path: Path
                 break
         else:
             pytest.fail("the task never reached track")
+        # Garbage from a stranger mid-task is dropped and counted; the task goes on.
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:
+            for payload in (b"", b"\x00" * 3, b"\xff" * 2000, b"not protobuf at all"):
+                stranger.sendto(payload, ("127.0.0.1", cell.port))
+        for arms in progress(cell):
+            if arms["rob1"]["task_t"] > 5.0:
+                assert arms["rob1"]["state"] == "track"
+                break
         cell.daemon.send_signal(signal.SIGTERM)
         assert cell.daemon.wait(timeout=60) == 0
         assert cell.sim.poll() is None  # the robot is still there, holding
+    assert "foreign_peer" in (tmp_path / "daemon.log").read_text()
     recording = read_recording(tmp_path / "run.mcap")
     assert recording.complete
     kinds = [event.kind for event in recording.events]
