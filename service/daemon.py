@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from adapters.egm.messages import RobotFeedback
 from service.config import ControllerConfig, ExperimentConfig, parse_experiment
 from service.control_api import CommandRejected
 from service.cycle import ArmController, StepOutput
@@ -254,12 +255,7 @@ class Daemon:
                 self._begin_shutdown()
                 if not have_feedback:
                     return
-            feedbacks = await asyncio.gather(
-                *(
-                    link.next_feedback(timeout if have_feedback else 0.25)
-                    for link in self.links.values()
-                )
-            )
+            feedbacks = await self._next_feedbacks(timeout if have_feedback else 0.25)
             received = time.perf_counter()
             arrivals = [a for a in (link.arrival_time() for link in self.links.values()) if a]
             first_arrival = min(arrivals, default=received)
@@ -295,6 +291,13 @@ class Daemon:
                 self._print_progress(outputs)
             if self._finished(outputs):
                 return
+
+    async def _next_feedbacks(self, timeout: float) -> list[RobotFeedback | None]:
+        """Every arm's next feedback (a cell steps when all have arrived, or on timeout)."""
+        links = list(self.links.values())
+        if len(links) == 1:  # the common case, without a task per arm per cycle
+            return [await links[0].next_feedback(timeout)]
+        return list(await asyncio.gather(*(link.next_feedback(timeout) for link in links)))
 
     def _begin_shutdown(self) -> None:
         log.info("shutdown requested: retracting any arm in contact, then holding")

@@ -50,7 +50,7 @@ def _vector(value: ArrayLike, n: int, name: str) -> FloatArray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} has non-finite values: {arr.tolist()}")
     return arr
 
@@ -59,9 +59,15 @@ def _rotation(value: ArrayLike, name: str) -> FloatArray:
     R = np.asarray(value, dtype=np.float64)
     if R.shape != (3, 3):
         raise ValueError(f"{name} must have shape (3, 3), got {R.shape}")
-    if not np.all(np.isfinite(R)):
+    if not np.isfinite(R).all():
         raise ValueError(f"{name} has non-finite values")
-    if float(np.max(np.abs(R.T @ R - np.eye(3)))) > ROTATION_TOL or np.linalg.det(R) <= 0.0:
+    gram = R.T @ R
+    gram[0, 0] -= 1.0
+    gram[1, 1] -= 1.0
+    gram[2, 2] -= 1.0
+    # det = (r0 × r1) · r2, cheaper than np.linalg.det at this rate (250 Hz per arm).
+    determinant = float(cross3(R[0], R[1]) @ R[2])
+    if float(np.abs(gram).max()) > ROTATION_TOL or determinant <= 0.0:
         raise ValueError(f"{name} is not a rotation matrix")
     return R
 

@@ -107,6 +107,9 @@ class _Endpoint:
 
     async def _wait_newer(self, timeout: float | None) -> bool:
         """Wait for a value newer than the last one returned; False on timeout."""
+        if self._count != self._returned:  # already here: no timer, no wait
+            self._returned = self._count
+            return True
         try:
             async with asyncio.timeout(timeout):
                 while self._count == self._returned:
