@@ -21,23 +21,10 @@ from adapters.egm import (
     encode_sensor,
 )
 from adapters.egm import egm_pb2 as pb
+from tests.assertions import assert_close
 
 JOINTS = np.array([0.0, math.pi / 2, -0.3, 0.1, -math.pi / 4, 2.0])
 Q = np.array([math.cos(0.2), 0.0, math.sin(0.2), 0.0])
-
-
-def assert_close(
-    actual: object, desired: object, *, atol: float = 0.0, rtol: float = 1e-7, err_msg: str = ""
-) -> None:
-    """np.testing.assert_allclose for Optional arrays (None fails)."""
-    assert actual is not None, err_msg
-    np.testing.assert_allclose(
-        np.asarray(actual, dtype=np.float64),
-        np.asarray(desired, dtype=np.float64),
-        atol=atol,
-        rtol=rtol,
-        err_msg=err_msg,
-    )
 
 
 def full_feedback() -> RobotFeedback:

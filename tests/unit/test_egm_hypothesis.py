@@ -30,26 +30,13 @@ from adapters.egm import (
     encode_sensor,
 )
 from adapters.egm.messages import FloatArray
+from tests.assertions import assert_close
 
 T = TypeVar("T")
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 weird = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -0.0, 5e-324])
-
-
-def assert_close(
-    actual: object, desired: object, *, atol: float = 0.0, rtol: float = 1e-7, err_msg: str = ""
-) -> None:
-    """np.testing.assert_allclose for Optional arrays (None fails)."""
-    assert actual is not None, err_msg
-    np.testing.assert_allclose(
-        np.asarray(actual, dtype=np.float64),
-        np.asarray(desired, dtype=np.float64),
-        atol=atol,
-        rtol=rtol,
-        err_msg=err_msg,
-    )
 
 
 def unit_quaternion(v: list[float]) -> FloatArray:

@@ -19,25 +19,12 @@ from adapters.egm import (
     Stale,
     decode_sensor,
 )
+from tests.assertions import assert_close
 
 ROBOT = ("10.0.0.2", 50000)
 OTHER = ("10.0.0.9", 50001)
 SENSOR = ("10.0.0.1", 6511)
 Q = np.array([1.0, 0.0, 0.0, 0.0])
-
-
-def assert_close(
-    actual: object, desired: object, *, atol: float = 0.0, rtol: float = 1e-7, err_msg: str = ""
-) -> None:
-    """np.testing.assert_allclose for Optional arrays (None fails)."""
-    assert actual is not None, err_msg
-    np.testing.assert_allclose(
-        np.asarray(actual, dtype=np.float64),
-        np.asarray(desired, dtype=np.float64),
-        atol=atol,
-        rtol=rtol,
-        err_msg=err_msg,
-    )
 
 
 def feedback(robot: RobotSession, now: float, j0: float = 0.0) -> bytes:
