@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +14,7 @@ import pytest
 
 from adapters.zenoh.config import SessionSettings, open_session
 from service.client import ControlClient, StateWatcher
+from service.processes import CellProcesses
 
 from .processes import CONFIGS, REPO, running_cell
 from .zenoh_procs import free_port, spawn, stop
@@ -29,54 +32,11 @@ def _wait_for_state(client: ControlClient, wanted: str, timeout: float = 60.0) -
     pytest.fail(f"rob1 never reached {wanted}")
 
 
-@pytest.mark.timeout(300)
-def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = spawn(["service.cli", "router", "--listen", endpoint])
-    try:
-        config = CONFIGS / "exp1_rigid_circle.toml"
-        daemon_args = ["--zenoh-connect", endpoint]
-        with (
-            running_cell(config, tmp_path, exit_when_done=False, daemon_args=daemon_args),
-            open_session(SessionSettings(connect=(endpoint,))) as session,
-            StateWatcher(session, "cell1", "rob1") as watcher,
-        ):
-            client = ControlClient(session, "cell1")
-            _wait_for_state(client, "track")
-
-            too_much = client.set_force(100.0)
-            assert not too_much["ok"]
-            assert "above the 40 N limit" in too_much["error"]
-            tare = client.call("tare", {})
-            assert not tare["ok"]
-            assert "contact" in tare["error"]
-            start = client.call("start", {})
-            assert not start["ok"]
-            assert "busy" in start["error"]
-            assert client.call("pause", {})["ok"]
-            assert client.call("resume", {})["ok"]
-
-            time.sleep(0.5)
-            stats = watcher.snapshot()["rob1"]
-            assert stats.received > 50
-            assert watcher.daemon_alive()
-
-            cli = subprocess.run(
-                [sys.executable, "-m", "service.cli", "client", "--connect", endpoint, "stop"],
-                cwd=REPO,
-                capture_output=True,
-                text=True,
-                timeout=30,
-            )
-            assert cli.returncode == 0, cli.stdout + cli.stderr
-            status = _wait_for_state(client, "done")
-            assert status["arms"]["rob1"]["fault"] is None
-    finally:
-        stop(router)
-
-
-@pytest.mark.timeout(300)
-def test_killed_daemon_disappears_for_a_watching_client(tmp_path: Path) -> None:
+@contextmanager
+def _daemon_behind_router(
+    tmp_path: Path,
+) -> Iterator[tuple[str, CellProcesses, ControlClient, StateWatcher]]:
+    """A router, the daemon and the sim (exp1, lockstep), and a client watching through it."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = spawn(["service.cli", "router", "--listen", endpoint])
     try:
@@ -87,16 +47,56 @@ def test_killed_daemon_disappears_for_a_watching_client(tmp_path: Path) -> None:
             open_session(SessionSettings(connect=(endpoint,))) as session,
             StateWatcher(session, "cell1", "rob1") as watcher,
         ):
-            deadline = time.monotonic() + 30.0
-            while not watcher.daemon_alive() and time.monotonic() < deadline:
-                time.sleep(0.02)
-            assert watcher.daemon_alive()
-            cell.daemon.kill()  # no clean shutdown: the router must notice on its own
-            killed = time.monotonic()
-            while watcher.daemon_alive() and time.monotonic() - killed < 5.0:
-                time.sleep(0.01)
-            gone_after = time.monotonic() - killed
-            assert not watcher.daemon_alive()
-            assert gone_after < 2.0
+            yield endpoint, cell, ControlClient(session, "cell1"), watcher
     finally:
         stop(router)
+
+
+@pytest.mark.timeout(300)
+def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
+    with _daemon_behind_router(tmp_path) as (endpoint, _cell, client, watcher):
+        _wait_for_state(client, "track")
+
+        too_much = client.set_force(100.0)
+        assert not too_much["ok"]
+        assert "above the 40 N limit" in too_much["error"]
+        tare = client.call("tare", {})
+        assert not tare["ok"]
+        assert "contact" in tare["error"]
+        start = client.call("start", {})
+        assert not start["ok"]
+        assert "busy" in start["error"]
+        assert client.call("pause", {})["ok"]
+        assert client.call("resume", {})["ok"]
+
+        time.sleep(0.5)
+        stats = watcher.snapshot()["rob1"]
+        assert stats.received > 50
+        assert watcher.daemon_alive()
+
+        cli = subprocess.run(
+            [sys.executable, "-m", "service.cli", "client", "--connect", endpoint, "stop"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        assert cli.returncode == 0, cli.stdout + cli.stderr
+        status = _wait_for_state(client, "done")
+        assert status["arms"]["rob1"]["fault"] is None
+
+
+@pytest.mark.timeout(300)
+def test_killed_daemon_disappears_for_a_watching_client(tmp_path: Path) -> None:
+    with _daemon_behind_router(tmp_path) as (_endpoint, cell, _client, watcher):
+        deadline = time.monotonic() + 30.0
+        while not watcher.daemon_alive() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert watcher.daemon_alive()
+        cell.daemon.kill()  # no clean shutdown: the router must notice on its own
+        killed = time.monotonic()
+        while watcher.daemon_alive() and time.monotonic() - killed < 5.0:
+            time.sleep(0.01)
+        gone_after = time.monotonic() - killed
+        assert not watcher.daemon_alive()
+        assert gone_after < 2.0
