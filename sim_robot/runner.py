@@ -115,13 +115,8 @@ def run(
                 if left <= 0:
                     stats.lockstep_timeouts += 1
                     break
-                ready, _, _ = select.select(wait_fds, [], [], left)
-                if stopper and stopper.fileno() in ready:
-                    stopper.drain()
-                    if stopper.stop:
-                        break
-                got = transport.poll(cell.t)
-                _merge(pending, got.commands, replied, got.replied)
+                if _wait_and_poll(transport, wait_fds, left, stopper, cell.t, pending, replied):
+                    break
         else:
             k += 1
             deadline = t0 + k * cycle
@@ -129,13 +124,8 @@ def run(
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
-                ready, _, _ = select.select(wait_fds, [], [], left)
-                if stopper and stopper.fileno() in ready:
-                    stopper.drain()
-                    if stopper.stop:
-                        break
-                got = transport.poll(cell.t)
-                _merge(pending, got.commands, replied, got.replied)
+                if _wait_and_poll(transport, wait_fds, left, stopper, cell.t, pending, replied):
+                    break
             if time.monotonic() - deadline > 10 * cycle:
                 stats.overruns += 1
                 t0 = time.monotonic() - k * cycle
@@ -158,6 +148,27 @@ def run(
         stats.cycles += 1
     stats.wall_s = time.monotonic() - wall0
     return stats
+
+
+def _wait_and_poll(
+    transport: RobotTransport,
+    wait_fds: list[int],
+    timeout: float,
+    stopper: Stopper | None,
+    now: float,
+    pending: list[Command | None],
+    replied: list[bool],
+) -> bool:
+    """Sleep until a datagram (or a signal) arrives or `timeout` s pass, then take what came.
+    True when the stopper asks to stop."""
+    ready, _, _ = select.select(wait_fds, [], [], timeout)
+    if stopper and stopper.fileno() in ready:
+        stopper.drain()
+        if stopper.stop:
+            return True
+    got = transport.poll(now)
+    _merge(pending, got.commands, replied, got.replied)
+    return False
 
 
 def _merge(
