@@ -56,7 +56,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
         console.print(f"[red]the daemon ended with code {code}[/] (see {out_dir / 'daemon.log'})")
     result = report(out_dir / "run.mcap", out_dir)
     print_report(result, console)
-    console.print(f"metrics: {out_dir / 'metrics.json'}; recording: {out_dir / 'run.mcap'}")
+    console.print(f"recording: {out_dir / 'run.mcap'}; logs: {out_dir}/daemon.log, sim.log")
     return code
 
 
