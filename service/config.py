@@ -31,6 +31,9 @@ class ArmConfig(_Strict):
     base_xyz: Vec3 = (0.0, 0.0, 0.0)
     base_rpy: Vec3 = (0.0, 0.0, 0.0)
     egm_port: int = Field(ge=1, le=65535)
+    # ABB measures axis 3 from the horizontal on parallel-linkage arms (IRB 2400): EGM joints
+    # are then converted at the wire (adapters/egm/axes.py).
+    j23_coupled: bool = False
 
 
 class ToolConfig(_Strict):

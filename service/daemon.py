@@ -73,6 +73,7 @@ class Daemon:
                 host=config.controller.host,
                 port=port,
                 zenoh_endpoints=config.controller.zenoh_endpoints,
+                j23_coupled=arm.j23_coupled,
             )
             self.links[arm.name] = make_link(transport, settings)
         self.transport = transport

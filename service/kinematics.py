@@ -49,8 +49,6 @@ __all__ = [
     "ArmKinematics",
     "IkReason",
     "IkResult",
-    "joints_from_abb",
-    "joints_to_abb",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -89,26 +87,6 @@ _TCP_FRAME: Final = "tcp"
 _LAMBDA_MIN: Final = 1e-12  # floor of the LM damping (rad^2-ish), keeps the solve regular
 _STALL_ITERATIONS: Final = 6  # iterations without progress before giving up
 _ROTATION_TOL: Final = 1e-6  # |R^T R - I| above which a target rotation is invalid
-
-
-def joints_to_abb(q: NDArray[np.floating], *, j23_coupled: bool = True) -> FloatArray:
-    """URDF (serial) joint angles to ABB axis angles, rad.
-
-    On the IRB 2400 (parallel linkage, ROS-I abb_driver's ``J23_coupled``) ABB's axis 3 is
-    measured from the horizontal: ``q3_abb = q3 + q2``. Other joints are unchanged.
-    """
-    out = np.array(q, dtype=np.float64)
-    if j23_coupled:
-        out[2] = out[2] + out[1]
-    return out
-
-
-def joints_from_abb(q_abb: NDArray[np.floating], *, j23_coupled: bool = True) -> FloatArray:
-    """ABB axis angles to URDF (serial) joint angles, rad: the inverse of ``joints_to_abb``."""
-    out = np.array(q_abb, dtype=np.float64)
-    if j23_coupled:
-        out[2] = out[2] - out[1]
-    return out
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
+from adapters.egm.axes import from_abb_axes, to_abb_axes
 from adapters.egm.messages import RobotFeedback
 from adapters.egm.transport import EgmSensorEndpoint
 from service.links import FloatArray, LinkSettings, register_link
@@ -13,6 +16,7 @@ class EgmLink:
     def __init__(self, settings: LinkSettings) -> None:
         self._settings = settings
         self._endpoint: EgmSensorEndpoint | None = None
+        self._coupled = settings.j23_coupled
 
     @property
     def name(self) -> str:
@@ -30,12 +34,26 @@ class EgmLink:
     async def next_feedback(self, timeout: float | None) -> RobotFeedback | None:
         if self._endpoint is None:
             raise RuntimeError(f"{self.name}: link not open")
-        return await self._endpoint.next_feedback(timeout)
+        feedback = await self._endpoint.next_feedback(timeout)
+        if feedback is None or not self._coupled:
+            return feedback
+        planned = feedback.planned_joints
+        return replace(
+            feedback,
+            joints=from_abb_axes(feedback.joints, j23_coupled=True),
+            planned_joints=None if planned is None else from_abb_axes(planned, j23_coupled=True),
+        )
 
     def send_joint_target(self, joints: FloatArray, joint_speeds: FloatArray | None) -> bool:
         if self._endpoint is None:
             return False
-        return self._endpoint.send_command(joints=joints, joint_speeds=joint_speeds)
+        coupled = self._coupled
+        return self._endpoint.send_command(
+            joints=to_abb_axes(joints, j23_coupled=coupled),
+            joint_speeds=None
+            if joint_speeds is None
+            else to_abb_axes(joint_speeds, j23_coupled=coupled),
+        )
 
     def send_pose_target(
         self, position: FloatArray, quaternion: FloatArray, cartesian_speeds: FloatArray | None

@@ -29,6 +29,7 @@ class LinkSettings:
     port: int
     zenoh_endpoints: tuple[str, ...] = ()
     zenoh_config_path: str | None = None
+    j23_coupled: bool = False  # EGM only: the robot speaks ABB axis angles (axes.py)
 
 
 class RobotLink(Protocol):

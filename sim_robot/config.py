@@ -30,6 +30,7 @@ class ArmConfig(_Strict):
     base_xyz: Vec3 = [0.0, 0.0, 0.0]
     base_rpy: Vec3 = [0.0, 0.0, 0.0]
     egm_port: int = Field(ge=1, le=65535)
+    j23_coupled: bool = False  # EGM joints in ABB's axis angles (axis 3 from the horizontal)
 
 
 class ToolConfig(_Strict):

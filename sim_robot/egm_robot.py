@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import socket
 from collections import Counter
+from dataclasses import replace
 
-from adapters.egm import CommandReceived, Dropped, RobotSession
+from adapters.egm import CommandReceived, Dropped, RobotSession, SensorCommand
+from adapters.egm.axes import from_abb_axes, to_abb_axes
 from sim_robot.arm import ArmFeedback
 from sim_robot.config import SimFile
 from sim_robot.motion import Command
@@ -24,6 +26,8 @@ _MAX_DRAIN = 256  # datagrams per arm per poll: a flood cannot starve the physic
 class EgmUdpTransport:
     def __init__(self, cfg: SimFile, sensors: list[Endpoint]) -> None:
         self.names = [a.name for a in cfg.cell.arms]
+        # ABB axis angles on the wire for parallel-linkage arms (adapters/egm/axes.py).
+        self.coupled = [a.j23_coupled for a in cfg.cell.arms]
         self.sensors = [(s.host, s.port) for s in sensors]
         self.socks: list[socket.socket] = []
         self.sessions: list[RobotSession] = []
@@ -45,7 +49,12 @@ class EgmUdpTransport:
         return [s.fileno() for s in self.socks]
 
     def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> None:
-        data = self.sessions[arm].build_feedback(now, **feedback_fields(fb, utilization))
+        fields = feedback_fields(fb, utilization)
+        if self.coupled[arm]:
+            fields["joints"] = to_abb_axes(fb.joints, j23_coupled=True)
+            if fb.planned_joints is not None:
+                fields["planned_joints"] = to_abb_axes(fb.planned_joints, j23_coupled=True)
+        data = self.sessions[arm].build_feedback(now, **fields)
         try:
             self.socks[arm].sendto(data, self.sensors[arm])
         except OSError:  # e.g. ICMP port unreachable reported on a later send: keep going
@@ -66,7 +75,7 @@ class EgmUdpTransport:
                     continue
                 for ev in session.receive_datagram(data, addr, now):
                     if isinstance(ev, CommandReceived):
-                        commands[i] = ev.command
+                        commands[i] = _to_urdf(ev.command) if self.coupled[i] else ev.command
                         replied[i] = True
                     elif isinstance(ev, Dropped) and ev.reason != "foreign_peer":
                         replied[i] = True  # counted by the session; still a reply
@@ -93,3 +102,13 @@ class EgmUdpTransport:
         for s in self.socks:
             s.close()
         self.socks = []
+
+
+def _to_urdf(command: SensorCommand) -> SensorCommand:
+    """A command in ABB axis angles, in URDF joint angles (positions and speeds alike)."""
+    joints, speeds = command.joints, command.joint_speeds
+    return replace(
+        command,
+        joints=None if joints is None else from_abb_axes(joints, j23_coupled=True),
+        joint_speeds=None if speeds is None else from_abb_axes(speeds, j23_coupled=True),
+    )

@@ -12,7 +12,7 @@
   Joint angles here are serial (URDF) angles: joint_3 is measured from link_2. The IRB 2400's
   parallel linkage makes ABB's own axis-3 angle (what EGM and RAPID speak) relative to the
   horizontal instead: q3_abb = q3_urdf + q2_urdf (ROS-I abb_driver's J23_coupled = true, the
-  IRB 2400 default; see service.kinematics.joints_to_abb / joints_from_abb). Like ROS-I, the
+  IRB 2400 default; see adapters/egm/axes.py and [[cell.arms]].j23_coupled). Like ROS-I, the
   joint_3 limits below are ABB's axis-3 range applied to the URDF joint, an approximation.
 
   The URDF ends at tool0 on purpose: the TCP (probe, gripper) is set per experiment in the

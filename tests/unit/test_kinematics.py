@@ -19,8 +19,6 @@ from service.kinematics import (
     SINGULAR_SIGMA_MIN,
     ArmKinematics,
     IkResult,
-    joints_from_abb,
-    joints_to_abb,
 )
 
 URDF = Path(__file__).resolve().parents[2] / "configs" / "robots" / "irb2400.urdf"
@@ -368,11 +366,3 @@ def test_ik_never_raises_for_random_targets(arm: ArmKinematics) -> None:
         _check_within_limits(arm, r)
         if r.ok:
             assert r.position_error < 1e-6 and r.rotation_error < 1e-6
-
-
-def test_abb_joint_coupling_round_trip() -> None:
-    q = np.array([0.1, 0.4, -0.3, 0.5, 0.6, 0.7])
-    q_abb = joints_to_abb(q)
-    np.testing.assert_allclose(q_abb, [0.1, 0.4, 0.1, 0.5, 0.6, 0.7])
-    np.testing.assert_allclose(joints_from_abb(q_abb), q)
-    np.testing.assert_array_equal(joints_to_abb(q, j23_coupled=False), q)
