@@ -29,6 +29,7 @@ log = logging.getLogger("forceplan.cycle")
 TARE_SETTLE_S = 0.3  # s at rest at the pre-contact point before taring
 TRANSFER_TURN_SPEED = 0.3  # rad/s of tool rotation while moving to the pre-contact point
 UINT32_MS = 2**32
+CYCLE_MS = 4
 
 
 def task_frame(normal: FloatArray, axis_1: FloatArray | None = None) -> FloatArray:
@@ -66,17 +67,26 @@ class StepOutput:
 
 
 class _RobotClock:
-    """Unwraps the robot's uint32 millisecond header time into seconds."""
+    """The robot's uint32 millisecond header time as continuous seconds.
+
+    A wrap of the uint32 continues; a jump backwards (the robot started a new EGM session, tm
+    from 0 again) also continues one cycle after the last time seen, and sets `restarted`."""
 
     def __init__(self) -> None:
         self._last_ms: int | None = None
         self._offset = 0
+        self.restarted = False
 
     def __call__(self, time_ms: int | None, fallback_s: float) -> float:
+        self.restarted = False
         if time_ms is None:
             return fallback_s
-        if self._last_ms is not None and time_ms < self._last_ms - UINT32_MS // 2:
-            self._offset += UINT32_MS
+        if self._last_ms is not None and time_ms < self._last_ms:
+            if self._last_ms - time_ms > UINT32_MS // 2:
+                self._offset += UINT32_MS
+            else:
+                self._offset += self._last_ms - time_ms + CYCLE_MS
+                self.restarted = True
         self._last_ms = time_ms
         return (time_ms + self._offset) / 1000.0
 
@@ -163,8 +173,12 @@ class ArmController:
     # -- the step -----------------------------------------------------------------------------
 
     def step(self, feedback: RobotFeedback) -> StepOutput:
-        t = self._clock(feedback.time_ms, self._cycle * 0.004)
+        t = self._clock(feedback.time_ms, self._cycle * CYCLE_MS / 1000.0)
         self.last_t = t
+        if self._clock.restarted:
+            self._count("robot_session_restarts")
+            if self.supervisor.state not in (State.IDLE, State.DONE, State.FAULT):
+                self._fault("the robot started a new EGM session mid-task", t, retract=False)
         q = np.asarray(feedback.joints, dtype=float)
         tool0 = self.kinematics.tool0_pose(q)
         R_ws = np.asarray(tool0.rotation)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,10 @@ def _robot(config: ExperimentConfig, **kwargs: object) -> FakeRobot:
     solution = controller.kinematics.ik(pin.SE3(controller.R_task, start), seed)
     assert solution.ok
     return FakeRobot(controller, solution.q, **kwargs)  # type: ignore[arg-type]
+
+
+def _state(robot: FakeRobot) -> State:
+    return robot.controller.supervisor.state
 
 
 def _states(robot: FakeRobot) -> list[tuple[State, State]]:
@@ -125,3 +130,17 @@ def test_pause_freezes_the_task_clock() -> None:
     controller.set_paused(False)
     robot.run(1.0)
     assert controller.task_time == pytest.approx(before + 1.0, abs=0.1)
+
+
+def test_a_new_robot_session_mid_task_faults_and_time_stays_continuous() -> None:
+    robot = _robot(_config(duration=20.0))
+    robot.run(12.0)
+    assert robot.controller.supervisor.state is State.TRACK
+    before = robot.controller.last_t
+    robot.cycle = 0  # the robot's header time starts again at 0
+    outputs = robot.run(0.1)
+    assert outputs[0].t == pytest.approx(before + 0.004)
+    assert all(b.t > a.t for a, b in itertools.pairwise(outputs))
+    assert _state(robot) is State.FAULT
+    assert "new EGM session" in (robot.controller.supervisor.fault_reason or "")
+    assert robot.controller.counters["robot_session_restarts"] == 1
