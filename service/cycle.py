@@ -187,6 +187,9 @@ class ArmController:
             self._hold_here(q, x, np.asarray(self.kinematics.tcp_pose(q).rotation))
         self._update_force(feedback, R_ws, t)
         self._check_robot(feedback, t)
+        exceeded = self.supervisor.force_exceeded(self.normal_force)
+        if exceeded and self.supervisor.state in IN_CONTACT:
+            self._fault(exceeded, t)  # every robot cycle, not only at outer steps
 
         outer = self._cycle % self.divider == 0
         self._cycle += 1
@@ -274,19 +277,15 @@ class ArmController:
             self._start_requested = False
             if state in IN_CONTACT:
                 self._begin_retract(t, State.DONE, "stop requested")
-            elif state is not State.FAULT:
+            elif state in (State.IDLE, State.DONE):
                 sup.go(State.DONE, "stop requested", t)
+            # A retract in progress finishes first; a fault stays until acknowledged.
         state = sup.state
         if self.paused and self._pause_started is None:
             self._pause_started = t
         if not self.paused and self._pause_started is not None:
             self._paused_total += t - self._pause_started
             self._pause_started = None
-
-        exceeded = sup.force_exceeded(self.normal_force)
-        if exceeded and state in IN_CONTACT:
-            self._fault(exceeded, t)
-            state = sup.state
 
         x_0 = self.x_d.copy()
         f_d = np.zeros(3)
@@ -432,7 +431,10 @@ class ArmController:
         if sup.state is State.FAULT:
             return
         self._count("faults")
-        if retract and sup.state in IN_CONTACT:
+        if retract and sup.state is State.RETRACT:
+            sup.fault_reason = reason
+            self._after_retract = State.FAULT  # finish moving off the surface, then fault
+        elif retract and sup.state in IN_CONTACT:
             sup.fault_reason = reason
             self._begin_retract(t, State.FAULT, reason)
         else:

@@ -144,3 +144,31 @@ def test_a_new_robot_session_mid_task_faults_and_time_stays_continuous() -> None
     assert _state(robot) is State.FAULT
     assert "new EGM session" in (robot.controller.supervisor.fault_reason or "")
     assert robot.controller.counters["robot_session_restarts"] == 1
+
+
+def test_force_limit_is_checked_on_every_robot_cycle() -> None:
+    robot = _robot(_config(duration=30.0))
+    robot.run(12.0)
+    robot.controller.forces.override = 80.0
+    for _ in range(5000):
+        out = robot.controller.step(robot.feedback())
+        robot.apply(out)
+        if out.f[2] > 40.0:  # the first cycle above the limit...
+            assert out.state is State.RETRACT  # ...is the cycle that retracts
+            break
+    else:
+        pytest.fail("the force never passed the limit")
+
+
+def test_stop_during_a_retract_lets_it_finish() -> None:
+    robot = _robot(_config(duration=4.0))
+    robot.run(12.0)  # the task has ended: retracting
+    while _state(robot) is State.TRACK:
+        robot.run(0.1)
+    assert _state(robot) is State.RETRACT
+    robot.controller.request_stop()
+    robot.run(0.2)
+    assert _state(robot) is State.RETRACT  # not cut short
+    robot.run(3.0)
+    assert _state(robot) is State.DONE
+    assert np.linalg.norm(robot.contact_force_world()) == 0.0
