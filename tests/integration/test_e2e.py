@@ -149,3 +149,31 @@ def test_pose_targets_with_speed_feedforward_track_as_well(tmp_path: Path) -> No
     assert float(np.ptp(table.t[table.state == "track"])) > 14.0
     assert e.rmse < 0.5  # mm
     assert e_fz.rmse < 0.5  # N
+
+
+def test_report_recomputes_the_table_from_the_recording(
+    egm_demo: tuple[Path, dict[str, dict[str, Any]]], tmp_path: Path
+) -> None:
+    out, indexes = egm_demo
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "report",
+            str(out / "run.mcap"),
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "0.9040" in result.stdout  # beside the paper's row
+    again = json.loads((tmp_path / "metrics.json").read_text())
+    assert {i["error"]: i["rmse"] for i in again["indexes"]} == {
+        name: index["rmse"] for name, index in indexes.items()
+    }
+    assert (tmp_path / "exp1_force.png").stat().st_size > 1000
