@@ -425,11 +425,13 @@ def _vec(
         )
     # Plain floats: for six values this is several times cheaper than numpy with errstate,
     # and an overflow becomes inf (caught below) without a warning.
-    values: list[float] = [float(v) for v in a.tolist()]
+    values: list[float] = a.tolist() if a.dtype == np.float64 else [float(v) for v in a.tolist()]
     if isinstance(scale, np.ndarray):
         out = [v * k for v, k in zip(values, scale.tolist(), strict=True)]
-    else:
+    elif scale != 1.0:
         out = [v * scale for v in values]
+    else:
+        out = values
     if not all(map(math.isfinite, out)):
         raise ValueError(f"{name}: non-finite value in {out}")
     return out
