@@ -5,8 +5,9 @@
 Spawns `python -m sim_robot CONFIG --lockstep --duration S` as a separate process, answers each
 feedback with its own joints (planned.joints, degrees on the wire; raw protobuf, so the client
 costs as little as possible) over real loopback UDP, and reports simulated seconds per wall
-second. Then it runs the same cycles in-process without sockets and splits the cost (physics,
-feedback, EGM encode, decode): on a shared VM the wall-clock factor moves with the load.
+second: once with a client that blocks in recv, once with one that polls without sleeping.
+Then it runs the same cycles in-process without sockets and splits the cost (physics, feedback,
+EGM encode, decode): on a shared VM the wall-clock factor moves with the load.
 """
 
 from __future__ import annotations
@@ -23,18 +24,19 @@ from adapters.egm import egm_pb2 as pb  # noqa: E402
 from sim_robot.probe import EgmProbe, spawn_sim  # noqa: E402
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--config", default=str(ROOT / "configs" / "exp1_rigid_circle.toml"))
-    args = ap.parse_args()
+def _echo(seconds: float, config: str, *, spin: bool) -> tuple[int, float, float, str]:
+    """Serve one lockstep run; returns (cycles, simulated s, wall s, the sim's summary line).
+
+    `spin`: poll the socket without sleeping, as a dedicated real-time client would; otherwise
+    block in recv (the peer then has to be woken each cycle, which costs ~200 µs here)."""
     with EgmProbe() as probe:
-        proc = spawn_sim(args.config, probe.port, "--lockstep", "--duration", str(args.seconds))
-        # minimal echo client: raw protobuf, planned.joints = feedBack.joints (degrees both)
+        proc = spawn_sim(config, probe.port, "--lockstep", "--duration", str(seconds))
         sock = probe.sock
-        sock.settimeout(5.0)
+        sock.setblocking(not spin)
+        if not spin:
+            sock.settimeout(5.0)
         n = 0
-        t0 = time.monotonic()
+        t0 = last = time.monotonic()
         first_tm = last_tm = None
         msg = pb.EgmRobot()
         out = pb.EgmSensor()
@@ -42,24 +44,40 @@ def main() -> int:
         while True:
             try:
                 data, addr = sock.recvfrom(65536)
-            except TimeoutError:
+            except (TimeoutError, BlockingIOError):
+                if spin and time.monotonic() - last < 5.0:
+                    continue
                 break
+            last = time.monotonic()
             msg.ParseFromString(data)
             if first_tm is None:
                 first_tm = msg.header.tm
+                t0 = last
             last_tm = msg.header.tm
             out.header.seqno = n
             del out.planned.joints.joints[:]
             out.planned.joints.joints.extend(msg.feedBack.joints.joints)
             sock.sendto(out.SerializeToString(), addr)
             n += 1
-        wall = time.monotonic() - t0 - 5.0  # the final recv timed out
+        wall = last - t0
         text, _ = proc.communicate(timeout=30)
     sim_s = ((last_tm or 0) - (first_tm or 0)) / 1000.0
-    print(text.strip().splitlines()[-1])
-    print(
-        f"cycles {n}, simulated {sim_s:.2f} s in {wall:.2f} s wall: {sim_s / wall:.1f}x real time"
-    )
+    return n, sim_s, wall, text.strip().splitlines()[-1]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--config", default=str(ROOT / "configs" / "exp1_rigid_circle.toml"))
+    args = ap.parse_args()
+    for spin in (False, True):
+        n, sim_s, wall, summary = _echo(args.seconds, args.config, spin=spin)
+        client = "spinning client" if spin else "blocking client"
+        print(summary)
+        print(
+            f"{client}: cycles {n}, simulated {sim_s:.2f} s in {wall:.2f} s wall: "
+            f"{sim_s / wall:.1f}x real time"
+        )
     compute_only(args.config)
     return 0
 
