@@ -15,7 +15,7 @@ def _run(args: argparse.Namespace) -> int:
 
     config = load_experiment(args.config)
     options = DaemonOptions(
-        out_dir=Path(args.out) if args.out else Path("runs") / "daemon",
+        out_dir=Path(args.out) if args.out else _default_run_dir(config.experiment),
         transport=args.transport,
         port=args.port,
         exit_when_done=args.exit_when_done,
@@ -26,6 +26,12 @@ def _run(args: argparse.Namespace) -> int:
         state_decimation=args.decimation,
     )
     return run_daemon(config, options)
+
+
+def _default_run_dir(experiment: str) -> Path:
+    from datetime import datetime
+
+    return Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-{experiment}"
 
 
 def _sim(args: argparse.Namespace, rest: list[str]) -> int:
@@ -66,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run the controller daemon")
     run.add_argument("config", help="experiment file (TOML)")
-    run.add_argument("--out", help="folder for the recording (default runs/daemon)")
+    run.add_argument("--out", help="folder for the recording (default runs/<time>-<experiment>)")
     run.add_argument("--transport", help="robot link: egm (default from config) or zenoh")
     run.add_argument("--port", type=int, help="override the first arm's EGM port")
     run.add_argument("--rate", type=float, help="outer-loop rate, Hz (divides 250)")
