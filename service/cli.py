@@ -51,6 +51,7 @@ def _demo(args: argparse.Namespace) -> int:
             out_dir=Path(args.out) if args.out else None,
             transport=args.transport,
             seed=args.seed,
+            config=Path(args.config) if args.config else None,
         )
     )
 
@@ -101,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", help="output folder (default runs/<timestamp>)")
     demo.add_argument("--transport", default="egm", help="robot link: egm or zenoh")
     demo.add_argument("--seed", type=int, default=1, help="sim noise seed")
+    demo.add_argument("--config", help="run this experiment file instead of the built-in one")
     demo.set_defaults(handler=_demo)
 
     report = sub.add_parser("report", help="recompute the table and plots from a recording")

@@ -30,11 +30,12 @@ class DemoOptions:
     out_dir: Path | None = None
     transport: str = "egm"
     seed: int = 1
+    config: Path | None = None  # an experiment file of the same kind, instead of the built-in
 
 
 def run_demo(options: DemoOptions, console: Console | None = None) -> int:
     console = console or Console()
-    config = EXPERIMENTS[options.experiment]
+    config = options.config or EXPERIMENTS[options.experiment]
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     out_dir = options.out_dir or REPO_ROOT / "runs" / stamp
     out_dir.mkdir(parents=True, exist_ok=True)
