@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from sim_robot.cell import Cell  # noqa: E402
-from sim_robot.motion import Mci, SimpleCommand  # noqa: E402
-from sim_robot.scenarios import make_cell, surface_target  # noqa: E402
+from sim_robot.motion import SimpleCommand  # noqa: E402
+from sim_robot.scenarios import make_cell, servo_sinusoid_error, surface_target  # noqa: E402
 
 NO_CONTACT: dict[str, Any] = {"sim": {"contact": {"kind": "none"}}}
 
@@ -33,20 +33,8 @@ NO_CONTACT: dict[str, Any] = {"sim": {"contact": {"kind": "none"}}}
 def servo_sinusoid() -> None:
     cell = make_cell(NO_CONTACT)
     arm = cell.arms[0]
-    arm.motion.mci = Mci.STOPPED
-    arm.use_kernel = False
     q0 = arm.plant.q.copy()
-    amp = np.array([0.2, 0.15, 0.15, 0.3, 0.3, 0.5])
-    w = 2 * math.pi * 0.5
-    emax = np.zeros(6)
-    for k in range(round(4.0 / arm.dt)):
-        t = k * arm.dt
-        s = min(1.0, t / 0.5) ** 2
-        arm.motion.q_sp[:] = q0 + amp * math.sin(w * t) * s
-        arm.motion.v_sp[:] = amp * w * math.cos(w * t) * s
-        arm.step()
-        if t > 1.0:
-            emax = np.maximum(emax, np.abs(arm.plant.q - arm.motion.q_sp))
+    emax = servo_sinusoid_error(arm, 4.0)
     print("1a. sealed PID, q_sp = q0 + a sin(2π·0.5 t), a = [0.2 .. 0.5] rad (≤ 1.6 rad/s):")
     print(f"    max |e_p| per joint [deg]: {np.round(np.degrees(emax), 4).tolist()}")
     arm.motion.q_sp[:] = q0

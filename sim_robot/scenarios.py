@@ -4,6 +4,7 @@ overrides, and compute targets relative to the surface. Virtual time only; no so
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,29 @@ def surface_target(arm: Arm, cell: Cell, depth: float) -> F64:
     q, ok = arm.ik.solve(arm.base.inverse() * goal, arm.plant.q)
     assert ok
     return q
+
+
+def servo_sinusoid_error(arm: Arm, seconds: float) -> F64:
+    """Drive the sealed PID's set-point directly with joint sinusoids (0.5 Hz, up to 1.6 rad/s,
+    eased in over 0.5 s) and return the largest |q − q_sp| per joint after the first second.
+    Leaves the arm at the last set-point."""
+    from sim_robot.motion import Mci
+
+    arm.motion.mci = Mci.STOPPED
+    arm.use_kernel = False
+    q0 = arm.plant.q.copy()
+    amp = np.array([0.2, 0.15, 0.15, 0.3, 0.3, 0.5])
+    w = 2 * math.pi * 0.5
+    emax = np.zeros(6)
+    for k in range(round(seconds / arm.dt)):
+        t = k * arm.dt
+        s = min(1.0, t / 0.5) ** 2
+        arm.motion.q_sp[:] = q0 + amp * math.sin(w * t) * s
+        arm.motion.v_sp[:] = amp * w * math.cos(w * t) * s
+        arm.step()
+        if t > 1.0:
+            emax = np.maximum(emax, np.abs(arm.plant.q - arm.motion.q_sp))
+    return emax
 
 
 def run(cell: Cell, seconds: float) -> None:

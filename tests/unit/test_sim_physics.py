@@ -9,7 +9,7 @@ import pytest
 
 from sim_robot.cell import Cell
 from sim_robot.motion import Mci, SimpleCommand
-from sim_robot.scenarios import make_cell, surface_target
+from sim_robot.scenarios import make_cell, servo_sinusoid_error, surface_target
 
 NO_CONTACT = {"sim": {"contact": {"kind": "none"}}}
 
@@ -24,20 +24,8 @@ def test_servo_meets_assumption_1() -> None:
     """The sealed PID tracks a time-varying set-point closely and a constant one exactly."""
     cell = make_cell(NO_CONTACT)
     arm = cell.arms[0]
-    arm.motion.mci = Mci.STOPPED  # drive the PID's set-point directly
-    arm.use_kernel = False
     q0 = arm.plant.q.copy()
-    amp = np.array([0.2, 0.15, 0.15, 0.3, 0.3, 0.5])
-    w = 2 * math.pi * 0.5
-    emax = np.zeros(6)
-    for k in range(round(3.0 / arm.dt)):
-        t = k * arm.dt
-        s = min(1.0, t / 0.5) ** 2
-        arm.motion.q_sp[:] = q0 + amp * math.sin(w * t) * s
-        arm.motion.v_sp[:] = amp * w * math.cos(w * t) * s
-        arm.step()
-        if t > 1.0:
-            emax = np.maximum(emax, np.abs(arm.plant.q - arm.motion.q_sp))
+    emax = servo_sinusoid_error(arm, 3.0)  # drives the PID's set-point directly
     assert np.all(emax < 0.005), emax  # < 0.3° at up to 1.6 rad/s (measured ≤ 0.1°)
     arm.motion.q_sp[:] = q0
     arm.motion.v_sp[:] = 0.0
