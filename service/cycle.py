@@ -321,8 +321,7 @@ class ArmController:
         self._pre_contact = start + self.normal * approach.clearance
         self._R_from = self.R_d.copy()
         distance = float(np.linalg.norm(self._pre_contact - x))
-        self._R_goal = self._goal_rotation()
-        self._turn = pin.log3(self._R_from.T @ self._R_goal)
+        self._turn = pin.log3(self._R_from.T @ self._goal_rotation())
         turn = float(np.linalg.norm(self._turn))
         duration = max(distance / approach.transfer_speed, turn / TRANSFER_TURN_SPEED, 0.5)
         self._transfer = (t, x.copy(), duration)

@@ -79,7 +79,7 @@ class Daemon:
         self.transport = transport
         self.listeners: list[StateListener] = []
         self._stopping = asyncio.Event()
-        self._shutdown_started: float | None = None
+        self._shutting_down = False
         self._shutdown_robot_t: float | None = None
         self._ran_task = False
         self.cycles = 0
@@ -252,7 +252,7 @@ class Daemon:
         last_progress = 0.0
         have_feedback = False
         while True:
-            if self._stopping.is_set() and self._shutdown_started is None:
+            if self._stopping.is_set() and not self._shutting_down:
                 self._begin_shutdown()
                 if not have_feedback:
                     return
@@ -263,7 +263,7 @@ class Daemon:
             if any(fb is None for fb in feedbacks):
                 if have_feedback:
                     self._feedback_lost(recorder)
-                if self._shutdown_started is not None:
+                if self._shutting_down:
                     return
                 continue
             have_feedback = True
@@ -302,7 +302,7 @@ class Daemon:
 
     def _begin_shutdown(self) -> None:
         log.info("shutdown requested: retracting any arm in contact, then holding")
-        self._shutdown_started = time.monotonic()
+        self._shutting_down = True
         for c in self.controllers.values():
             c.request_stop()
 
@@ -311,7 +311,7 @@ class Daemon:
             c.supervisor.state in (State.IDLE, State.DONE, State.FAULT)
             for c in self.controllers.values()
         )
-        if self._shutdown_started is not None:
+        if self._shutting_down:
             if resting:
                 return True
             robot_time = max(out.t for out in outputs.values())
