@@ -122,54 +122,42 @@ class EgmDecodeError(EgmError, ValueError):
 # --------------------------------------------------------------------------- parse helpers
 
 
-def _varint(data: bytes, i: int) -> int | None:
-    """Index after the varint at ``i``, or None if it runs past the end (or is > 10 bytes)."""
-    n = len(data)
+def _read_varint(data: bytes, i: int) -> tuple[int, int] | str:
+    """(value, index after it) of the varint at ``i``; or why not: ``"truncated"`` if it runs
+    past the end, ``"not_protobuf"`` if it is longer than 10 bytes."""
+    value = 0
     for k in range(10):
-        if i + k >= n:
-            return None
-        if not data[i + k] & 0x80:
-            return i + k + 1
-    return -1  # too long: not protobuf
+        if i + k >= len(data):
+            return "truncated"
+        byte = data[i + k]
+        value |= (byte & 0x7F) << (7 * k)
+        if not byte & 0x80:
+            return value, i + k + 1
+    return "not_protobuf"
 
 
 def _classify_parse_failure(data: bytes) -> str:
     """Tell a truncated datagram from garbage by walking the top-level wire format."""
     i, n = 0, len(data)
     while i < n:
-        j = _varint(data, i)
-        if j is None:
-            return "truncated"
-        if j < 0:
-            return "not_protobuf"
-        key = 0
-        for shift, b in enumerate(data[i:j]):
-            key |= (b & 0x7F) << (7 * shift)
+        read = _read_varint(data, i)
+        if isinstance(read, str):
+            return read
+        key, i = read
         wire, field = key & 7, key >> 3
-        i = j
         if field == 0 or wire in (3, 4, 6, 7):
             return "not_protobuf"
-        if wire == 0:
-            j = _varint(data, i)
-            if j is None:
-                return "truncated"
-            if j < 0:
-                return "not_protobuf"
-            i = j
-        elif wire == 1:
+        if wire == 1:
             i += 8
         elif wire == 5:
             i += 4
-        else:  # length-delimited
-            j = _varint(data, i)
-            if j is None:
-                return "truncated"
-            if j < 0:
-                return "not_protobuf"
-            length = 0
-            for shift, b in enumerate(data[i:j]):
-                length |= (b & 0x7F) << (7 * shift)
-            i = j + length
+        else:  # varint (0) or length-delimited (2)
+            read = _read_varint(data, i)
+            if isinstance(read, str):
+                return read
+            value, i = read
+            if wire == 2:
+                i += value
         if i > n:
             return "truncated"
     return "not_protobuf"
