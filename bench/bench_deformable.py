@@ -10,14 +10,14 @@ from pathlib import Path
 
 from common import REPO, machine
 
-from service.config import load_experiment
-from service.telemetry import read_recording
-from service.theory import (
+from forceplan.service.analysis.telemetry import read_recording
+from forceplan.service.analysis.theory import (
     fit_decay_rate,
     mean_force_error,
     predicted_decay_rate,
     predicted_ramp_error,
 )
+from forceplan.service.config import load_experiment
 from tests.integration.processes import running_cell
 
 KF = 5000.0  # configs/deformable_press.toml [sim.contact].stiffness

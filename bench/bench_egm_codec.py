@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from google.protobuf.internal import api_implementation
 
-from adapters.egm import (
+from forceplan.adapters.egm import (
     MciState,
     MotorState,
     RapidState,

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from common import REPO, machine
 
-from service.metrics import PAPER_TABLE1
+from forceplan.service.analysis.metrics import PAPER_TABLE1
 
 
 def _with_ki(config: Path, ki: float) -> Path:
@@ -49,7 +49,7 @@ def main() -> None:
     )
     for rate in args.rates:
         out = Path(tempfile.mkdtemp(prefix=f"forceplan-exp1-{rate:g}hz-"))
-        command = [sys.executable, "-m", "service.cli", "demo", "exp1", "--fast"]
+        command = [sys.executable, "-m", "forceplan.service.cli", "demo", "exp1", "--fast"]
         command += ["--rate", str(rate), "--out", str(out), "--transport", args.transport]
         command += ["--config", str(config)]
         started = time.perf_counter()

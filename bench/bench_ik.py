@@ -1,4 +1,4 @@
-"""Timing of service.kinematics: IK from nearby seeds, FK and the TCP Jacobian.
+"""Timing of forceplan.service.core.kinematics: IK from nearby seeds, FK and the TCP Jacobian.
 
 Run: .venv/bin/python bench/bench_ik.py [--solves 2000] [--seed-spread 0.05]
 
@@ -22,7 +22,7 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from service.kinematics import ArmKinematics  # noqa: E402
+from forceplan.service.core.kinematics import ArmKinematics  # noqa: E402
 
 URDF = ROOT / "configs" / "robots" / "irb2400.urdf"
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from common import REPO, machine
 
-from service.telemetry import read_recording
+from forceplan.service.analysis.telemetry import read_recording
 from tests.integration.processes import running_cell
 
 

@@ -23,9 +23,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sim_robot.cell import Cell  # noqa: E402
-from sim_robot.motion import SimpleCommand  # noqa: E402
-from sim_robot.scenarios import make_cell, servo_sinusoid_error, surface_target  # noqa: E402
+from forceplan.sim_robot.cell import Cell  # noqa: E402
+from forceplan.sim_robot.motion import SimpleCommand  # noqa: E402
+from forceplan.sim_robot.scenarios import make_cell, servo_sinusoid_error, surface_target  # noqa: E402
 
 NO_CONTACT: dict[str, Any] = {"sim": {"contact": {"kind": "none"}}}
 

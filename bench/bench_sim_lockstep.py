@@ -20,8 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from adapters.egm import egm_pb2 as pb  # noqa: E402
-from sim_robot.probe import EgmProbe, spawn_sim  # noqa: E402
+from forceplan.adapters.egm import egm_pb2 as pb  # noqa: E402
+from forceplan.sim_robot.probe import EgmProbe, spawn_sim  # noqa: E402
 
 
 def _echo(seconds: float, config: str, *, spin: bool) -> tuple[int, float, float, str]:
@@ -86,11 +86,11 @@ def compute_only(config: str) -> None:
     """The same cycles in-process without sockets: physics, feedback, EGM encode, decode."""
     import logging
 
-    from adapters.egm import SensorCommand, decode_sensor, encode_sensor
-    from sim_robot.cell import Cell
-    from sim_robot.config import load_config
-    from sim_robot.egm_robot import EgmUdpTransport
-    from sim_robot.transport import Endpoint
+    from forceplan.adapters.egm import SensorCommand, decode_sensor, encode_sensor
+    from forceplan.sim_robot.cell import Cell
+    from forceplan.sim_robot.config import load_config
+    from forceplan.sim_robot.egm_robot import EgmUdpTransport
+    from forceplan.sim_robot.transport import Endpoint
 
     logging.disable(logging.WARNING)
     cfg, urdf = load_config(config)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType
 
-from service.telemetry import CycleRecord, Recorder
+from forceplan.service.analysis.telemetry import CycleRecord, Recorder
 
 RATE_HZ = 250.0
 

@@ -17,8 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from adapters.zenoh.config import SessionSettings, open_session  # noqa: E402
-from service.client import ControlClient  # noqa: E402
+from forceplan.adapters.zenoh.config import SessionSettings, open_session  # noqa: E402
+from forceplan.service.remote.client import ControlClient  # noqa: E402
 from tests.integration.zenoh_procs import free_port, spawn, stop  # noqa: E402
 
 
@@ -33,7 +33,7 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=250.0)
     args = parser.parse_args()
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = spawn(["service.cli_zenoh", "router", "--listen", endpoint])
+    router = spawn(["forceplan.service.remote.cli_zenoh", "router", "--listen", endpoint])
     service = spawn(["bench.bench_zenoh_service", "--connect", endpoint, "--rate", str(args.rate)])
     worst_p99 = 0.0
     try:

@@ -19,9 +19,9 @@ import signal
 import sys
 from typing import Any
 
-from adapters.zenoh.config import SessionSettings, open_session
-from service.control_api import CommandRejected
-from service.remote import serve_control
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.service.remote.control_api import CommandRejected
+from forceplan.service.remote.remote import serve_control
 
 FORCE_LIMIT = 50.0
 

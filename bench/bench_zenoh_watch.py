@@ -28,10 +28,11 @@ def main() -> int:
     args = parser.parse_args()
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    router = spawn(["service.cli_zenoh", "router", "--listen", endpoint])
+    router = spawn(["forceplan.service.remote.cli_zenoh", "router", "--listen", endpoint])
     try:
         watch = subprocess.Popen(
-            [sys.executable, "-m", "service.cli_zenoh", "client", "--connect", endpoint,
+            [sys.executable, "-m", "forceplan.service.remote.cli_zenoh", "client",
+             "--connect", endpoint,
              "watch", "--duration", str(args.duration + 4.0), "--count-only"],
             cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
         )  # fmt: skip

@@ -8,7 +8,7 @@ PY="${PYTHON:-$ROOT/.venv/bin/python}"
 [ -x "$PY" ] || PY=python3
 BIN="$(dirname "$PY")"
 cd "$ROOT"
-# -I. with the path adapters/egm/egm.proto makes the generated module adapters.egm.egm_pb2.
+# -I. with the path adapters/egm/egm.proto makes the generated module forceplan.adapters.egm.egm_pb2.
 args=(-I. --python_out=.)
 if [ -x "$BIN/protoc-gen-mypy" ]; then
     args+=(--plugin=protoc-gen-mypy="$BIN/protoc-gen-mypy" --mypy_out=.)
@@ -17,7 +17,7 @@ elif command -v protoc-gen-mypy >/dev/null 2>&1; then
 else
     args+=(--pyi_out=.)
 fi
-"$PY" -m grpc_tools.protoc "${args[@]}" adapters/egm/egm.proto
+"$PY" -m grpc_tools.protoc "${args[@]}" forceplan/adapters/egm/egm.proto
 # protoc stamps its own runtime version into the gencode and refuses older runtimes. The
 # descriptor-builder API used here exists since protobuf 5.26 (our declared minimum), so lower
 # the stamp to 5.26.0: the committed file then imports on any runtime >= 5.26.
@@ -36,4 +36,4 @@ if n != 1:
     raise SystemExit("could not patch the runtime version check in egm_pb2.py")
 p.write_text(s)
 PYEOF
-"$PY" -c "from adapters.egm import egm_pb2; print('ok', egm_pb2.DESCRIPTOR.package)"
+"$PY" -c "from forceplan.adapters.egm import egm_pb2; print('ok', egm_pb2.DESCRIPTOR.package)"

@@ -7,11 +7,11 @@ import logging
 import sys
 from pathlib import Path
 
-from service.config import ConfigError, load_experiment
+from forceplan.service.config import ConfigError, load_experiment
 
 
 def _run(args: argparse.Namespace) -> int:
-    from service.daemon import DaemonOptions, run_daemon
+    from forceplan.service.runtime.daemon import DaemonOptions, run_daemon
 
     config = load_experiment(args.config)
     options = DaemonOptions(
@@ -35,13 +35,13 @@ def _default_run_dir(experiment: str) -> Path:
 
 
 def _sim(args: argparse.Namespace, rest: list[str]) -> int:
-    from sim_robot.cli import main as sim_main
+    from forceplan.sim_robot.cli import main as sim_main
 
     return int(sim_main(rest))
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from service.demo import DemoOptions, run_demo
+    from forceplan.service.demo import DemoOptions, run_demo
 
     return run_demo(
         DemoOptions(
@@ -59,7 +59,7 @@ def _demo(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from service.report import print_report, report
+    from forceplan.service.analysis.report import print_report, report
 
     result = report(Path(args.recording), Path(args.out) if args.out else None)
     print_report(result, Console())
@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     report.set_defaults(handler=_report)
 
     try:
-        from service.cli_zenoh import add_subcommands
+        from forceplan.service.remote.cli_zenoh import add_subcommands
     except ImportError:
         pass
     else:

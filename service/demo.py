@@ -16,8 +16,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from service.processes import REPO_ROOT, running_cell
-from service.report import print_report, report
+from forceplan.service.analysis.report import print_report, report
+from forceplan.service.processes import REPO_ROOT, running_cell
 
 EXPERIMENTS = {"exp1": REPO_ROOT / "configs" / "exp1_rigid_circle.toml"}
 

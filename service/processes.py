@@ -97,13 +97,13 @@ def running_cell(
     `out_dir`, and both are stopped (SIGTERM, then SIGKILL) on the way out."""
     port = free_udp_port()
     python = sys.executable
-    daemon_cmd = [python, "-m", "service.cli", "run", str(config), "--out", str(out_dir)]
+    daemon_cmd = [python, "-m", "forceplan.service.cli", "run", str(config), "--out", str(out_dir)]
     daemon_cmd += ["--port", str(port), "--progress-json", "--transport", transport]
     if exit_when_done:
         daemon_cmd.append("--exit-when-done")
     if rate is not None:
         daemon_cmd += ["--rate", str(rate)]
-    sim_cmd = [python, "-m", "sim_robot", str(config), "--seed", str(seed)]
+    sim_cmd = [python, "-m", "forceplan.sim_robot", str(config), "--seed", str(seed)]
     sim_cmd += ["--sensor", f"127.0.0.1:{port}", "--transport", transport]
     if lockstep:
         sim_cmd.append("--lockstep")

@@ -1,5 +1,5 @@
 import sys
 
-from sim_robot.cli import main
+from forceplan.sim_robot.cli import main
 
 sys.exit(main())

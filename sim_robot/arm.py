@@ -8,16 +8,16 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from sim_robot.config import ArmConfig, CellConfig, SimArmConfig, SimConfig
-from sim_robot.contact import PlaneContact
-from sim_robot.ftsensor import FtSensor
-from sim_robot.ik import DlsIk
-from sim_robot.kernel import INTEG, ControllerKernel, build_map
-from sim_robot.motion import Command, Mci, MotionLayer
-from sim_robot.motors import DriveParams
-from sim_robot.plant import GRAVITY, Plant, build_model, rpy_to_matrix
-from sim_robot.servo import JointServo
-from sim_robot.supervision import Supervisor
+from forceplan.sim_robot.config import ArmConfig, CellConfig, SimArmConfig, SimConfig
+from forceplan.sim_robot.contact import PlaneContact
+from forceplan.sim_robot.ftsensor import FtSensor
+from forceplan.sim_robot.ik import DlsIk
+from forceplan.sim_robot.kernel import INTEG, ControllerKernel, build_map
+from forceplan.sim_robot.motion import Command, Mci, MotionLayer
+from forceplan.sim_robot.motors import DriveParams
+from forceplan.sim_robot.plant import GRAVITY, Plant, build_model, rpy_to_matrix
+from forceplan.sim_robot.servo import JointServo
+from forceplan.sim_robot.supervision import Supervisor
 
 F64 = NDArray[np.float64]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

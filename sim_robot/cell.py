@@ -10,9 +10,9 @@ import logging
 
 import numpy as np
 
-from sim_robot.arm import Arm, ArmFeedback
-from sim_robot.config import SimFile, arm_config
-from sim_robot.motion import Command, Mci
+from forceplan.sim_robot.arm import Arm, ArmFeedback
+from forceplan.sim_robot.config import SimFile, arm_config
+from forceplan.sim_robot.motion import Command, Mci
 
 logger = logging.getLogger("sim_robot")
 

@@ -12,10 +12,10 @@ import argparse
 import logging
 import sys
 
-from sim_robot.cell import Cell
-from sim_robot.config import ConfigError, load_config
-from sim_robot.runner import Stopper, run
-from sim_robot.transport import Endpoint, TransportError, open_transport
+from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.config import ConfigError, load_config
+from forceplan.sim_robot.runner import Stopper, run
+from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
 
 
 def _endpoint(text: str) -> Endpoint:

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from sim_robot.config import ContactConfig
+from forceplan.sim_robot.config import ContactConfig
 
 F64 = NDArray[np.float64]
 # Default contact damping as a relaxation time, c = k·τ: materials' losses scale with their

@@ -12,12 +12,12 @@ import socket
 from collections import Counter
 from dataclasses import replace
 
-from adapters.egm import CommandReceived, Dropped, RobotSession, SensorCommand
-from adapters.egm.axes import from_abb_axes, to_abb_axes
-from sim_robot.arm import ArmFeedback
-from sim_robot.config import SimFile
-from sim_robot.motion import Command
-from sim_robot.transport import Endpoint, Received, feedback_fields
+from forceplan.adapters.egm import CommandReceived, Dropped, RobotSession, SensorCommand
+from forceplan.adapters.egm.axes import from_abb_axes, to_abb_axes
+from forceplan.sim_robot.arm import ArmFeedback
+from forceplan.sim_robot.config import SimFile
+from forceplan.sim_robot.motion import Command
+from forceplan.sim_robot.transport import Endpoint, Received, feedback_fields
 
 _MAX_DATAGRAM = 65536
 _MAX_DRAIN = 256  # datagrams per arm per poll: a flood cannot starve the physics

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from sim_robot.config import FtSensorConfig
+from forceplan.sim_robot.config import FtSensorConfig
 
 F64 = NDArray[np.float64]
 

@@ -21,8 +21,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from sim_robot.config import MotionConfig
-from sim_robot.ik import DlsIk
+from forceplan.sim_robot.config import MotionConfig
+from forceplan.sim_robot.ik import DlsIk
 
 F64 = NDArray[np.float64]
 

@@ -27,8 +27,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from sim_robot.config import ToolConfig
-from sim_robot.motors import DriveParams
+from forceplan.sim_robot.config import ToolConfig
+from forceplan.sim_robot.motors import DriveParams
 
 F64 = NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])

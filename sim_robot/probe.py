@@ -20,7 +20,13 @@ from typing import Self
 import numpy as np
 from numpy.typing import NDArray
 
-from adapters.egm import EgmDecodeError, RobotFeedback, SensorCommand, decode_robot, encode_sensor
+from forceplan.adapters.egm import (
+    EgmDecodeError,
+    RobotFeedback,
+    SensorCommand,
+    decode_robot,
+    encode_sensor,
+)
 
 F64 = NDArray[np.float64]
 ROOT = Path(__file__).resolve().parent.parent
@@ -81,7 +87,15 @@ def spawn_sim(
     """Start the sim pointed at 127.0.0.1:`port`; returns once it printed READY."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_robot", str(config), "--sensor", f"127.0.0.1:{port}", *args],
+        [
+            sys.executable,
+            "-m",
+            "forceplan.sim_robot",
+            str(config),
+            "--sensor",
+            f"127.0.0.1:{port}",
+            *args,
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -20,9 +20,9 @@ import time
 from dataclasses import dataclass, field
 from types import FrameType
 
-from sim_robot.cell import Cell
-from sim_robot.motion import Command
-from sim_robot.transport import RobotTransport
+from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.motion import Command
+from forceplan.sim_robot.transport import RobotTransport
 
 
 @dataclass

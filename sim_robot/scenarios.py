@@ -13,9 +13,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from sim_robot.arm import Arm
-from sim_robot.cell import Cell
-from sim_robot.config import SimFile, parse_config
+from forceplan.sim_robot.arm import Arm
+from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.config import SimFile, parse_config
 
 F64 = NDArray[np.float64]
 ROOT = Path(__file__).resolve().parent.parent
@@ -67,7 +67,7 @@ def servo_sinusoid_error(arm: Arm, seconds: float) -> F64:
     """Drive the sealed PID's set-point directly with joint sinusoids (0.5 Hz, up to 1.6 rad/s,
     eased in over 0.5 s) and return the largest |q − q_sp| per joint after the first second.
     Leaves the arm at the last set-point."""
-    from sim_robot.motion import Mci
+    from forceplan.sim_robot.motion import Mci
 
     arm.motion.mci = Mci.STOPPED
     arm.use_kernel = False

@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from sim_robot.motors import DriveParams
+from forceplan.sim_robot.motors import DriveParams
 
 F64 = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from sim_robot.config import SupervisionConfig
+from forceplan.sim_robot.config import SupervisionConfig
 
 F64 = NDArray[np.float64]
 

@@ -15,10 +15,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from adapters.egm.messages import MciState, MotorState, RapidState
-from sim_robot.arm import ArmFeedback
-from sim_robot.config import SimFile
-from sim_robot.motion import Command, Mci
+from forceplan.adapters.egm.messages import MciState, MotorState, RapidState
+from forceplan.sim_robot.arm import ArmFeedback
+from forceplan.sim_robot.config import SimFile
+from forceplan.sim_robot.motion import Command, Mci
 
 _MCI = {Mci.ERROR: MciState.ERROR, Mci.STOPPED: MciState.STOPPED, Mci.RUNNING: MciState.RUNNING}
 
@@ -90,8 +90,8 @@ class TransportError(Exception):
 
 
 _REGISTRY = {
-    "egm": ("sim_robot.egm_robot", "EgmUdpTransport"),
-    "zenoh": ("sim_robot.zenoh_robot", "ZenohRobotTransport"),
+    "egm": ("forceplan.sim_robot.egm_robot", "EgmUdpTransport"),
+    "zenoh": ("forceplan.sim_robot.zenoh_robot", "ZenohRobotTransport"),
 }
 
 

@@ -18,15 +18,15 @@ from collections.abc import Callable, Sequence
 
 import zenoh
 
-from adapters.egm.messages import RobotFeedback
-from adapters.zenoh import keys
-from adapters.zenoh._typed import close_session, undeclare
-from adapters.zenoh.config import SessionSettings, open_session
-from adapters.zenoh.robot_codec import LinkDecodeError, decode_target, encode_feedback
-from sim_robot.arm import ArmFeedback
-from sim_robot.config import SimFile
-from sim_robot.motion import Command
-from sim_robot.transport import Endpoint, Received, feedback_fields
+from forceplan.adapters.egm.messages import RobotFeedback
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh._typed import close_session, undeclare
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.adapters.zenoh.robot_codec import LinkDecodeError, decode_target, encode_feedback
+from forceplan.sim_robot.arm import ArmFeedback
+from forceplan.sim_robot.config import SimFile
+from forceplan.sim_robot.motion import Command
+from forceplan.sim_robot.transport import Endpoint, Received, feedback_fields
 
 _QUEUE = 1024  # targets kept between polls, all arms together
 _MSGPACK = zenoh.Encoding("application/msgpack")

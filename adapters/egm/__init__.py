@@ -1,9 +1,9 @@
 """ABB EGM (Externally Guided Motion) adapter: schema, SI codec, sans-I/O sessions, transports.
 
-See ``docs/CONTRACTS.md`` (adapters.egm). Units are converted only in :mod:`.codec`.
+See ``docs/CONTRACTS.md`` (forceplan.adapters.egm). Units are converted only in :mod:`.codec`.
 """
 
-from adapters.egm.codec import (
+from forceplan.adapters.egm.codec import (
     MAX_DATAGRAM,
     EgmDecodeError,
     EgmError,
@@ -12,8 +12,14 @@ from adapters.egm.codec import (
     encode_robot,
     encode_sensor,
 )
-from adapters.egm.messages import MciState, MotorState, RapidState, RobotFeedback, SensorCommand
-from adapters.egm.session import (
+from forceplan.adapters.egm.messages import (
+    MciState,
+    MotorState,
+    RapidState,
+    RobotFeedback,
+    SensorCommand,
+)
+from forceplan.adapters.egm.session import (
     CommandReceived,
     Dropped,
     Duplicate,

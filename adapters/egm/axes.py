@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from adapters.egm.messages import FloatArray
+from forceplan.adapters.egm.messages import FloatArray
 
 
 def to_abb_axes(q: npt.ArrayLike, *, j23_coupled: bool) -> FloatArray:

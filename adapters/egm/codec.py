@@ -54,8 +54,8 @@ from typing import Final, TypeVar
 import numpy as np
 from google.protobuf.message import DecodeError, EncodeError
 
-from adapters.egm import egm_pb2 as pb
-from adapters.egm.messages import (
+from forceplan.adapters.egm import egm_pb2 as pb
+from forceplan.adapters.egm.messages import (
     FloatArray,
     MciState,
     MotorState,

@@ -2,7 +2,7 @@
 
 These are the values the rest of forceplan works with: metres, radians, newtons, seconds,
 quaternions scalar-first ``[w, x, y, z]``. Conversion to and from EGM's millimetres and degrees
-happens only in :mod:`adapters.egm.codec`.
+happens only in :mod:`forceplan.adapters.egm.codec`.
 
 Arrays are ``float64`` numpy arrays made read-only, so the frozen dataclasses really are
 immutable. Dataclass equality is identity (``eq=False``): compare fields with numpy.

@@ -41,9 +41,9 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from adapters.egm.codec import EgmDecodeError, decode_robot, decode_sensor, encode_robot
-from adapters.egm.codec import encode_sensor as _encode_sensor
-from adapters.egm.messages import (
+from forceplan.adapters.egm.codec import EgmDecodeError, decode_robot, decode_sensor, encode_robot
+from forceplan.adapters.egm.codec import encode_sensor as _encode_sensor
+from forceplan.adapters.egm.messages import (
     FloatArray,
     MciState,
     MotorState,

@@ -1,6 +1,6 @@
 """Thin asyncio UDP transports around the sans-I/O EGM sessions.
 
-All protocol logic lives in :mod:`adapters.egm.session`; this module only moves datagrams,
+All protocol logic lives in :mod:`forceplan.adapters.egm.session`; this module only moves datagrams,
 stamps them with ``loop.time()``, re-arms the session's timer with ``loop.call_at`` and keeps
 the newest value in a latest-value slot (older values are overwritten: that is the EGM rule,
 the newest packet wins). Works on the default asyncio loop and on uvloop.
@@ -26,9 +26,9 @@ from typing import Self
 
 import numpy.typing as npt
 
-from adapters.egm.codec import EgmError
-from adapters.egm.messages import RobotFeedback, SensorCommand
-from adapters.egm.session import (
+from forceplan.adapters.egm.codec import EgmError
+from forceplan.adapters.egm.messages import RobotFeedback, SensorCommand
+from forceplan.adapters.egm.session import (
     Address,
     CommandReceived,
     EgmEvent,

@@ -19,9 +19,9 @@ from collections.abc import Callable
 
 import zenoh
 
-from adapters.zenoh import keys
-from adapters.zenoh._typed import drop, undeclare
-from adapters.zenoh.schemas import RequestError, decode_request, error_reply
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh._typed import drop, undeclare
+from forceplan.adapters.zenoh.schemas import RequestError, decode_request, error_reply
 
 log = logging.getLogger(__name__)
 

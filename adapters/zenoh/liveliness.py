@@ -10,8 +10,8 @@ from collections.abc import Callable, Sequence
 
 import zenoh
 
-from adapters.zenoh import keys
-from adapters.zenoh._typed import undeclare
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh._typed import undeclare
 
 
 class Presence:

@@ -1,4 +1,4 @@
-"""The zenoh robot link's payloads: `adapters.egm.RobotFeedback` and targets as msgpack.
+"""The zenoh robot link's payloads: `forceplan.adapters.egm.RobotFeedback` and targets as msgpack.
 
 Same SI fields as the EGM codec produces, version field `v`. Decoding checks meaning, not only
 structure (lengths, finiteness, enum values, unit quaternions left to the caller), and raises
@@ -13,7 +13,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from adapters.egm.messages import (
+from forceplan.adapters.egm.messages import (
     FloatArray,
     MciState,
     MotorState,
@@ -21,7 +21,7 @@ from adapters.egm.messages import (
     RobotFeedback,
     SensorCommand,
 )
-from adapters.zenoh._typed import packb, unpackb
+from forceplan.adapters.zenoh._typed import packb, unpackb
 
 LINK_VERSION: Final = 1
 MAX_PAYLOAD: Final = 16 * 1024

@@ -12,7 +12,7 @@ from typing import Any, Final, TypedDict
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from adapters.zenoh._typed import packb, unpackb
+from forceplan.adapters.zenoh._typed import packb, unpackb
 
 STATE_VERSION: Final = 1
 API_VERSION: Final = 1

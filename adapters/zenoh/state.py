@@ -12,9 +12,9 @@ from typing import Any
 
 import zenoh
 
-from adapters.zenoh import keys
-from adapters.zenoh._typed import undeclare
-from adapters.zenoh.schemas import STATE_VERSION, encode_state
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh._typed import undeclare
+from forceplan.adapters.zenoh.schemas import STATE_VERSION, encode_state
 
 
 class StatePublisher:

@@ -7,7 +7,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
-from service.processes import REPO_ROOT, CellProcesses, running_cell
+from forceplan.service.processes import REPO_ROOT, CellProcesses, running_cell
 
 REPO = REPO_ROOT
 CONFIGS = REPO_ROOT / "configs"

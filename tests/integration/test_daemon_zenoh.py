@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 
-from adapters.zenoh.config import SessionSettings, open_session
-from service.client import ControlClient, StateWatcher
-from service.processes import CellProcesses
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.service.processes import CellProcesses
+from forceplan.service.remote.client import ControlClient, StateWatcher
 
 from .processes import CONFIGS, REPO, running_cell
 from .zenoh_procs import free_port, spawn, stop
@@ -38,7 +38,7 @@ def _daemon_behind_router(
 ) -> Iterator[tuple[str, CellProcesses, ControlClient, StateWatcher]]:
     """A router, the daemon and the sim (exp1, lockstep), and a client watching through it."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = spawn(["service.cli", "router", "--listen", endpoint])
+    router = spawn(["forceplan.service.cli", "router", "--listen", endpoint])
     try:
         config = CONFIGS / "exp1_rigid_circle.toml"
         daemon_args = ["--zenoh-connect", endpoint]
@@ -75,7 +75,15 @@ def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
         assert watcher.daemon_alive()
 
         cli = subprocess.run(
-            [sys.executable, "-m", "service.cli", "client", "--connect", endpoint, "stop"],
+            [
+                sys.executable,
+                "-m",
+                "forceplan.service.cli",
+                "client",
+                "--connect",
+                endpoint,
+                "stop",
+            ],
             cwd=REPO,
             capture_output=True,
             text=True,

@@ -13,15 +13,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from service.config import load_experiment
-from service.metrics import exp1_indexes
-from service.telemetry import read_recording
-from service.theory import (
+from forceplan.service.analysis.metrics import exp1_indexes
+from forceplan.service.analysis.telemetry import read_recording
+from forceplan.service.analysis.theory import (
     fit_decay_rate,
     mean_force_error,
     predicted_decay_rate,
     predicted_ramp_error,
 )
+from forceplan.service.config import load_experiment
 
 from .processes import CONFIGS, REPO, progress, running_cell
 
@@ -30,7 +30,16 @@ pytestmark = pytest.mark.integration
 
 def _demo(out: Path, *extra: str) -> dict[str, dict[str, Any]]:
     """Run `forceplan demo exp1 --fast` as a user would; the indexes of its metrics.json."""
-    command = [sys.executable, "-m", "service.cli", "demo", "exp1", "--fast", "--out", str(out)]
+    command = [
+        sys.executable,
+        "-m",
+        "forceplan.service.cli",
+        "demo",
+        "exp1",
+        "--fast",
+        "--out",
+        str(out),
+    ]
     result = subprocess.run(
         [*command, *extra], cwd=REPO, capture_output=True, text=True, timeout=550
     )
@@ -159,7 +168,7 @@ def test_report_recomputes_the_table_from_the_recording(
         [
             sys.executable,
             "-m",
-            "service.cli",
+            "forceplan.service.cli",
             "report",
             str(out / "run.mcap"),
             "--out",

@@ -8,8 +8,8 @@ import socket
 import numpy as np
 import pytest
 
-from adapters.egm import SensorSession
-from adapters.egm.transport import EgmClosedError, EgmRobotEndpoint, EgmSensorEndpoint
+from forceplan.adapters.egm import SensorSession
+from forceplan.adapters.egm.transport import EgmClosedError, EgmRobotEndpoint, EgmSensorEndpoint
 
 pytestmark = pytest.mark.integration
 
@@ -79,7 +79,7 @@ async def test_garbage_and_foreign_peers_are_dropped_and_loop_keeps_running() ->
             try:
                 third.bind(("127.0.0.1", 0))
                 third.sendto(b"junk", addr)
-                from adapters.egm import RobotSession
+                from forceplan.adapters.egm import RobotSession
 
                 other = RobotSession()
                 third.sendto(

@@ -1,7 +1,7 @@
-"""The sim as a separate process over real loopback UDP (`python -m sim_robot ...`).
+"""The sim as a separate process over real loopback UDP (`python -m forceplan.sim_robot ...`).
 
 Each test binds a port (the service's side), starts the sim pointed at it (lockstep unless the
-test is about wall-clock behaviour), and plays the sensor with `sim_robot.probe.EgmProbe`.
+test is about wall-clock behaviour), and plays the sensor with `forceplan.sim_robot.probe.EgmProbe`.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from adapters.egm import MciState, MotorState, RobotFeedback
-from adapters.egm import egm_pb2 as pb
-from sim_robot.probe import EgmProbe, spawn_sim
-from sim_robot.scenarios import write_config
+from forceplan.adapters.egm import MciState, MotorState, RobotFeedback
+from forceplan.adapters.egm import egm_pb2 as pb
+from forceplan.sim_robot.probe import EgmProbe, spawn_sim
+from forceplan.sim_robot.scenarios import write_config
 
 pytestmark = pytest.mark.integration
 
@@ -267,7 +267,7 @@ def test_signals_exit_cleanly(make_sim: Any, sig: signal.Signals) -> None:
 def test_broken_config_is_refused(tmp_path: Path) -> None:
     cfg = write_config(tmp_path / "bad.toml", {"sim": {"motion": {"gain_k": 99.0}}})
     proc = subprocess.run(
-        [".venv/bin/python", "-m", "sim_robot", str(cfg)],
+        [".venv/bin/python", "-m", "forceplan.sim_robot", str(cfg)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -280,7 +280,7 @@ def test_broken_config_is_refused(tmp_path: Path) -> None:
 def test_two_arms_two_channels_same_cycle() -> None:
     """Two arms, one process: each arm's feedback on its own port (PORT, PORT + 1), same tm;
     lockstep advances when both have answered."""
-    from sim_robot.scenarios import ROOT
+    from forceplan.sim_robot.scenarios import ROOT
 
     probes: list[EgmProbe] = []
     for _ in range(20):  # find two consecutive free ports

@@ -12,10 +12,10 @@ from collections.abc import Iterator
 
 import pytest
 
-from adapters.zenoh import keys
-from adapters.zenoh.config import SessionSettings, open_session
-from adapters.zenoh.schemas import decode_reply
-from service.client import ControlClient, StateWatcher
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.adapters.zenoh.schemas import decode_reply
+from forceplan.service.remote.client import ControlClient, StateWatcher
 from tests.integration.zenoh_procs import ROOT, free_port, last_json, spawn, stop
 
 pytestmark = pytest.mark.integration
@@ -24,7 +24,7 @@ pytestmark = pytest.mark.integration
 @pytest.fixture
 def router() -> Iterator[str]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = spawn(["service.cli_zenoh", "router", "--listen", endpoint])
+    proc = spawn(["forceplan.service.remote.cli_zenoh", "router", "--listen", endpoint])
     yield endpoint
     stop(proc)
 
@@ -77,7 +77,14 @@ def test_commands_round_trip_and_refusals(router: str) -> None:
 
 def test_cli_client_commands(router: str) -> None:
     service = _service(router, "--rate", "0")
-    base = [sys.executable, "-m", "service.cli_zenoh", "client", "--connect", router]
+    base = [
+        sys.executable,
+        "-m",
+        "forceplan.service.remote.cli_zenoh",
+        "client",
+        "--connect",
+        router,
+    ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     try:
         ok = subprocess.run([*base, "set-force", "7"], cwd=ROOT, env=env, capture_output=True,
@@ -115,7 +122,8 @@ def test_watch_receives_states_at_250hz(router: str) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     try:
         watch = subprocess.run(
-            [sys.executable, "-m", "service.cli_zenoh", "client", "--connect", router,
+            [sys.executable, "-m", "forceplan.service.remote.cli_zenoh", "client",
+             "--connect", router,
              "watch", "--duration", "5", "--count-only"],
             cwd=ROOT, env=env, capture_output=True, text=True, timeout=60,
         )  # fmt: skip

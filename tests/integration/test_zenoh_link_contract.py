@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 import zenoh
 
-from adapters.egm.messages import RobotFeedback, SensorCommand
-from adapters.egm.session import RobotSession
-from adapters.egm.transport import EgmRobotEndpoint
-from adapters.zenoh import keys
-from adapters.zenoh.config import SessionSettings, open_session
-from adapters.zenoh.robot_codec import decode_target, encode_feedback
-from service.links import LinkSettings, RobotLink, make_link
+from forceplan.adapters.egm.messages import RobotFeedback, SensorCommand
+from forceplan.adapters.egm.session import RobotSession
+from forceplan.adapters.egm.transport import EgmRobotEndpoint
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.adapters.zenoh.robot_codec import decode_target, encode_feedback
+from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
 from tests.integration.zenoh_procs import free_port
 
 pytestmark = pytest.mark.integration
@@ -195,7 +195,7 @@ def _free_udp_port() -> int:
 
 
 class ZenohRobot(RobotSide):
-    """A robot side on the zenoh link's key space (what sim_robot.zenoh_robot does)."""
+    """A robot side on the zenoh link's key space (what forceplan.sim_robot.zenoh_robot does)."""
 
     def __init__(self, endpoint: str) -> None:
         self.endpoint = endpoint

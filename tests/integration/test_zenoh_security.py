@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import zenoh
 
-from adapters.egm.messages import RobotFeedback
-from adapters.zenoh import keys
-from adapters.zenoh.config import SessionSettings, open_session
-from adapters.zenoh.robot_codec import decode_target, encode_feedback
-from service.client import ControlClient, StateWatcher
-from service.links import LinkSettings, make_link
+from forceplan.adapters.egm.messages import RobotFeedback
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.adapters.zenoh.robot_codec import decode_target, encode_feedback
+from forceplan.service.remote.client import ControlClient, StateWatcher
+from forceplan.service.runtime.links import LinkSettings, make_link
 from tests.integration.zenoh_procs import (
     PASSWORDS,
     free_port,
@@ -58,7 +58,16 @@ def _watch_some(session: zenoh.Session) -> int:
 def secured(tmp_path: Path) -> Iterator[str]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     config = write_router_config(tmp_path)
-    router = spawn(["service.cli_zenoh", "router", "--listen", endpoint, "--config", str(config)])
+    router = spawn(
+        [
+            "forceplan.service.remote.cli_zenoh",
+            "router",
+            "--listen",
+            endpoint,
+            "--config",
+            str(config),
+        ]
+    )
     yield endpoint
     stop(router)
 
@@ -125,7 +134,9 @@ def test_mutual_tls_roles_by_certificate_name(tmp_path: Path) -> None:
     router_args = ["--config", str(write_router_config(tmp_path))]
     router_args += ["--cfg", f"transport/link/tls:{json.dumps(tls)}"]
     router_args += ["--cfg", f"transport/auth/usrpwd:{json.dumps(no_usrpwd)}"]
-    router = spawn(["service.cli_zenoh", "router", "--listen", endpoint, *router_args])
+    router = spawn(
+        ["forceplan.service.remote.cli_zenoh", "router", "--listen", endpoint, *router_args]
+    )
 
     def identity(name: str) -> Path:
         tls = {"root_ca_certificate": str(pki / "ca.pem"), "enable_mtls": True,

@@ -8,12 +8,12 @@ import select
 import numpy as np
 import pytest
 
-from service.links import LinkSettings, make_link
-from sim_robot.arm import ArmFeedback
-from sim_robot.config import load_config
-from sim_robot.motion import Mci
-from sim_robot.transport import Endpoint
-from sim_robot.zenoh_robot import ZenohRobotTransport
+from forceplan.service.runtime.links import LinkSettings, make_link
+from forceplan.sim_robot.arm import ArmFeedback
+from forceplan.sim_robot.config import load_config
+from forceplan.sim_robot.motion import Mci
+from forceplan.sim_robot.transport import Endpoint
+from forceplan.sim_robot.zenoh_robot import ZenohRobotTransport
 from tests.integration.zenoh_procs import ROOT, free_port
 
 pytestmark = pytest.mark.integration

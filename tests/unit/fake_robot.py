@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from adapters.egm.messages import MciState, MotorState, RobotFeedback
-from service.cycle import ArmController, StepOutput
+from forceplan.adapters.egm.messages import MciState, MotorState, RobotFeedback
+from forceplan.service.core.cycle import ArmController, StepOutput
 
 CYCLE_S = 0.004
 GRAVITY = np.array([0.0, 0.0, -9.81])

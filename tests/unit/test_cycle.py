@@ -9,10 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adapters.egm.messages import MotorState
-from service.config import ExperimentConfig, load_experiment
-from service.cycle import ArmController
-from service.supervisor import State
+from forceplan.adapters.egm.messages import MotorState
+from forceplan.service.config import ExperimentConfig, load_experiment
+from forceplan.service.core.cycle import ArmController
+from forceplan.service.core.supervisor import State
 
 from .fake_robot import FakeRobot
 

@@ -10,13 +10,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adapters.egm.messages import RobotFeedback
-from service.config import ExperimentConfig
-from service.control_api import CommandRejected
-from service.daemon import Daemon, DaemonOptions
-from service.links import FloatArray, register_link
-from service.supervisor import State
-from service.telemetry import read_recording
+from forceplan.adapters.egm.messages import RobotFeedback
+from forceplan.service.analysis.telemetry import read_recording
+from forceplan.service.config import ExperimentConfig
+from forceplan.service.core.supervisor import State
+from forceplan.service.remote.control_api import CommandRejected
+from forceplan.service.runtime.daemon import Daemon, DaemonOptions
+from forceplan.service.runtime.links import FloatArray, register_link
 
 from .fake_robot import CYCLE_S, FakeRobot
 from .test_cycle import CONFIG, _config, _robot

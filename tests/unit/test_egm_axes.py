@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adapters.egm.axes import from_abb_axes, to_abb_axes
+from forceplan.adapters.egm.axes import from_abb_axes, to_abb_axes
 
 
 def test_coupled_axis_3_is_measured_from_the_horizontal() -> None:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from adapters.egm import (
+from forceplan.adapters.egm import (
     MAX_DATAGRAM,
     EgmDecodeError,
     MciState,
@@ -20,7 +20,7 @@ from adapters.egm import (
     encode_robot,
     encode_sensor,
 )
-from adapters.egm import egm_pb2 as pb
+from forceplan.adapters.egm import egm_pb2 as pb
 from tests.assertions import assert_close
 
 JOINTS = np.array([0.0, math.pi / 2, -0.3, 0.1, -math.pi / 4, 2.0])

@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from adapters.egm import (
+from forceplan.adapters.egm import (
     Dropped,
     Duplicate,
     EgmDecodeError,
@@ -29,7 +29,7 @@ from adapters.egm import (
     encode_robot,
     encode_sensor,
 )
-from adapters.egm.messages import FloatArray
+from forceplan.adapters.egm.messages import FloatArray
 from tests.assertions import assert_close
 
 T = TypeVar("T")

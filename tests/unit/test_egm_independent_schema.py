@@ -5,7 +5,7 @@ Two independent checks of the field table in shared/EGM.md:
 1. a minimal hand-written protobuf wire codec (varint / fixed64 / length-delimited), which
    knows field numbers only from the table typed in below, decodes the project's datagrams
    and produces datagrams that the project decodes (both directions, units checked);
-2. the compiled descriptor of ``adapters.egm.egm_pb2`` is compared against the same table
+2. the compiled descriptor of ``forceplan.adapters.egm.egm_pb2`` is compared against the same table
    (number, label, type, name for every field, enum values).
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from google.protobuf.descriptor import FieldDescriptor
 
-from adapters.egm import (
+from forceplan.adapters.egm import (
     MciState,
     MotorState,
     RapidState,

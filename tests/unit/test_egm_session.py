@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adapters.egm import (
+from forceplan.adapters.egm import (
     CommandReceived,
     Dropped,
     Duplicate,
@@ -206,7 +206,7 @@ def test_robot_keeps_newest_command() -> None:
 def test_robot_accepts_clients_without_seqno() -> None:
     """abb-robot-client style senders may repeat seqno; the newest arrival wins."""
     robot = RobotSession()
-    from adapters.egm import egm_pb2 as pb
+    from forceplan.adapters.egm import egm_pb2 as pb
 
     for k in range(3):
         m = pb.EgmSensor()

@@ -1,4 +1,4 @@
-"""Tests of service.kinematics against an independent model of the ABB IRB 2400.
+"""Tests of forceplan.service.core.kinematics against an independent model of the ABB IRB 2400.
 
 The reference forward kinematics is a product of exponentials written here with plain numpy
 from the ROS-Industrial numbers (abb_irb2400_support): it shares nothing with pinocchio or the
@@ -15,7 +15,7 @@ import pinocchio as pin
 import pytest
 from numpy.typing import NDArray
 
-from service.kinematics import (
+from forceplan.service.core.kinematics import (
     SINGULAR_SIGMA_MIN,
     ArmKinematics,
     IkResult,

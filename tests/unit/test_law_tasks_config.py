@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service.config import ConfigError, load_experiment, parse_experiment
-from service.law import ForceLaw
-from service.supervisor import State, Supervisor
-from service.tasks import ForceSchedule
-from service.tasks import Path as TaskPath
+from forceplan.service.config import ConfigError, load_experiment, parse_experiment
+from forceplan.service.core.law import ForceLaw
+from forceplan.service.core.supervisor import State, Supervisor
+from forceplan.service.core.tasks import ForceSchedule
+from forceplan.service.core.tasks import Path as TaskPath
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "exp1_rigid_circle.toml"
 NORMAL = np.array([0.0, -math.sin(math.radians(43.5)), math.cos(math.radians(43.5))])

@@ -1,4 +1,4 @@
-"""Unit tests for service.metrics: hand-computed indexes, exp1 on a synthetic table."""
+"""Unit tests for service.analysis.metrics: hand-computed indexes, exp1 on a synthetic table."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from service.metrics import (
+from forceplan.service.analysis.metrics import (
     PAPER_TABLE1,
     Index,
     comparison_table,
@@ -18,8 +18,8 @@ from service.metrics import (
     index,
     metrics_json,
 )
-from service.report import print_report, report
-from service.telemetry import CycleRecord, CycleTable, Recorder
+from forceplan.service.analysis.report import print_report, report
+from forceplan.service.analysis.telemetry import CycleRecord, CycleTable, Recorder
 
 
 def test_index_hand_computed() -> None:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_robot.cell import Cell
-from sim_robot.config import load_config
-from sim_robot.motion import Mci, SimpleCommand
-from sim_robot.scenarios import ROOT
+from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.config import load_config
+from forceplan.sim_robot.motion import Mci, SimpleCommand
+from forceplan.sim_robot.scenarios import ROOT
 
 TWO = ROOT / "configs" / "sim_two_arms.toml"
 

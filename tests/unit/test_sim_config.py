@@ -8,8 +8,8 @@ from typing import Any
 
 import pytest
 
-from sim_robot.config import ConfigError, load_config, parse_config
-from sim_robot.scenarios import EXP1, load_raw
+from forceplan.sim_robot.config import ConfigError, load_config, parse_config
+from forceplan.sim_robot.scenarios import EXP1, load_raw
 
 
 def _parse(mutate: Any) -> None:

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from sim_robot.motion import SimpleCommand
-from sim_robot.scenarios import make_cell, surface_target
+from forceplan.sim_robot.motion import SimpleCommand
+from forceplan.sim_robot.scenarios import make_cell, surface_target
 
 
 def _run(use_kernel: bool) -> tuple[np.ndarray, np.ndarray, int, int]:

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sim_robot.cell import Cell
-from sim_robot.motion import Mci, SimpleCommand
-from sim_robot.scenarios import make_cell, servo_sinusoid_error, surface_target
+from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.motion import Mci, SimpleCommand
+from forceplan.sim_robot.scenarios import make_cell, servo_sinusoid_error, surface_target
 
 NO_CONTACT = {"sim": {"contact": {"kind": "none"}}}
 

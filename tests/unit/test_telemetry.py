@@ -1,4 +1,4 @@
-"""Unit tests for service.telemetry: MCAP round trip, completeness, schema."""
+"""Unit tests for forceplan.service.analysis.telemetry: MCAP round trip, completeness, schema."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from service.telemetry import CycleRecord, CycleTable, Recorder, read_recording
+from forceplan.service.analysis.telemetry import CycleRecord, CycleTable, Recorder, read_recording
 
 
 def make_record(k: int, arm: str = "rob1", **over: object) -> CycleRecord:

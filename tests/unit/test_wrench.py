@@ -1,4 +1,4 @@
-"""Unit tests for service.wrench: tare, gravity compensation, low-pass, frame transform."""
+"""Unit tests for service.core.wrench: tare, gravity compensation, low-pass, frame transform."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from service.wrench import ToolLoad, WrenchProcessor
+from forceplan.service.core.wrench import ToolLoad, WrenchProcessor
 
 G = np.array([0.0, 0.0, -9.81])
 TOOL = ToolLoad(mass=1.2, com=np.array([0.01, -0.02, 0.08]))

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import inspect
 
-from service.control_api import ControlApi
-from service.daemon import Daemon
-from service.remote import RemoteControl
+from forceplan.service.remote.control_api import ControlApi
+from forceplan.service.remote.remote import RemoteControl
+from forceplan.service.runtime.daemon import Daemon
 
 
 def _daemon_is_a_control_api(daemon: Daemon) -> ControlApi:

@@ -9,8 +9,8 @@ import msgpack
 import numpy as np
 import pytest
 
-from adapters.egm.messages import MciState, MotorState, RobotFeedback
-from adapters.zenoh.robot_codec import (
+from forceplan.adapters.egm.messages import MciState, MotorState, RobotFeedback
+from forceplan.adapters.zenoh.robot_codec import (
     LinkDecodeError,
     Target,
     decode_feedback,

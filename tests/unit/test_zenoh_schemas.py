@@ -8,8 +8,8 @@ import msgpack
 import numpy as np
 import pytest
 
-from adapters.zenoh import keys
-from adapters.zenoh.schemas import (
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh.schemas import (
     REQUESTS,
     LoadTask,
     RequestError,

@@ -9,11 +9,16 @@ from typing import Any, cast
 
 import msgpack
 
-from adapters.zenoh.commands import CommandServer
-from adapters.zenoh.schemas import decode_reply, decode_state, encode_request, encode_state
-from adapters.zenoh.state import StatePublisher
-from service.control_api import CommandRejected
-from service.remote import dispatch
+from forceplan.adapters.zenoh.commands import CommandServer
+from forceplan.adapters.zenoh.schemas import (
+    decode_reply,
+    decode_state,
+    encode_request,
+    encode_state,
+)
+from forceplan.adapters.zenoh.state import StatePublisher
+from forceplan.service.remote.control_api import CommandRejected
+from forceplan.service.remote.remote import dispatch
 
 
 class RecordingApi:
@@ -161,8 +166,8 @@ def test_state_publisher_decimates_and_numbers_what_it_sends() -> None:
 def test_snapshot_from_a_step_output() -> None:
     import numpy as np
 
-    from service.remote import snapshot_from_step
-    from service.supervisor import State
+    from forceplan.service.core.supervisor import State
+    from forceplan.service.remote.remote import snapshot_from_step
 
     step = SimpleNamespace(
         t=1.5, state=State.TRACK, outer=True, x=np.array([1.0, 2.0, 3.0]),

@@ -18,11 +18,11 @@ from typing import Any, Protocol
 
 import zenoh
 
-from adapters.zenoh.commands import CommandServer
-from adapters.zenoh.liveliness import Presence
-from adapters.zenoh.schemas import LoadTask, SetForce, error_reply, ok_reply
-from adapters.zenoh.state import StatePublisher
-from service.control_api import CommandRejected, ControlApi
+from forceplan.adapters.zenoh.commands import CommandServer
+from forceplan.adapters.zenoh.liveliness import Presence
+from forceplan.adapters.zenoh.schemas import LoadTask, SetForce, error_reply, ok_reply
+from forceplan.adapters.zenoh.state import StatePublisher
+from forceplan.service.remote.control_api import CommandRejected, ControlApi
 
 
 def dispatch(api: ControlApi, name: str, request: object) -> bytes:

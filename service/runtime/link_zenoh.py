@@ -1,5 +1,5 @@
 """The zenoh robot link: feedback in on `forceplan/<cell>/<arm>/robot/feedback`, targets out on
-`.../robot/target`, msgpack (adapters.zenoh.robot_codec).
+`.../robot/target`, msgpack (forceplan.adapters.zenoh.robot_codec).
 
 Like EGM, the service side listens on `tcp/<host>:<port>` (from `LinkSettings`) and the robot
 connects to it; with `zenoh_endpoints` set it connects there instead (e.g. a router). Feedback
@@ -16,12 +16,17 @@ from collections import Counter
 
 import zenoh
 
-from adapters.egm.messages import RobotFeedback
-from adapters.zenoh import keys
-from adapters.zenoh._typed import close_session, undeclare
-from adapters.zenoh.config import SessionSettings, open_session
-from adapters.zenoh.robot_codec import LinkDecodeError, Target, decode_feedback, encode_target
-from service.links import FloatArray, LinkSettings, register_link
+from forceplan.adapters.egm.messages import RobotFeedback
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh._typed import close_session, undeclare
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.adapters.zenoh.robot_codec import (
+    LinkDecodeError,
+    Target,
+    decode_feedback,
+    encode_target,
+)
+from forceplan.service.runtime.links import FloatArray, LinkSettings, register_link
 
 _MSGPACK = zenoh.Encoding("application/msgpack")
 

@@ -4,7 +4,7 @@
                      resume|tare|set-force N|load-task FILE|watch [--duration S --count-only]
     forceplan router [--listen tcp/127.0.0.1:7447] [--config deploy/zenoh-router.json5]
 
-Also runnable alone: `python -m service.cli_zenoh client status`.
+Also runnable alone: `python -m forceplan.service.remote.cli_zenoh client status`.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from typing import Any
 
 import zenoh
 
-from adapters.zenoh.config import SessionSettings, open_session
-from service.client import ControlClient, StateWatcher, StreamStats
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.service.remote.client import ControlClient, StateWatcher, StreamStats
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 _SIMPLE = ("status", "start", "stop", "pause", "resume", "tare")
@@ -60,7 +60,7 @@ def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentPars
 
 
 def _run_router(args: argparse.Namespace) -> int:
-    from service.router import run_router
+    from forceplan.service.remote.router import run_router
 
     listen = args.listen or ([] if args.config else [DEFAULT_ENDPOINT])
     overrides: dict[str, object] = {}

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from service.config import (
+from forceplan.service.config import (
     CircleTrajectory,
     ConstantForce,
     ExponentialForce,
@@ -25,7 +25,7 @@ from service.config import (
     RampForce,
     SinusoidTrajectory,
 )
-from service.vec import cross3
+from forceplan.service.core.vec import cross3
 
 FloatArray = NDArray[np.float64]
 

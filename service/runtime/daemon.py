@@ -19,13 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from adapters.egm.messages import RobotFeedback
-from service.config import ControllerConfig, ExperimentConfig, parse_experiment
-from service.control_api import CommandRejected
-from service.cycle import ArmController, StepOutput
-from service.links import LinkSettings, RobotLink, make_link
-from service.supervisor import IN_CONTACT, State
-from service.telemetry import CycleRecord, Recorder
+from forceplan.adapters.egm.messages import RobotFeedback
+from forceplan.service.analysis.telemetry import CycleRecord, Recorder
+from forceplan.service.config import ControllerConfig, ExperimentConfig, parse_experiment
+from forceplan.service.core.cycle import ArmController, StepOutput
+from forceplan.service.core.supervisor import IN_CONTACT, State
+from forceplan.service.remote.control_api import CommandRejected
+from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
 
 log = logging.getLogger("forceplan.daemon")
 
@@ -220,8 +220,8 @@ class Daemon:
         if not self.options.zenoh_connect and self.options.zenoh_config is None:
             yield
             return
-        from adapters.zenoh.config import SessionSettings, open_session
-        from service.remote import serve_control
+        from forceplan.adapters.zenoh.config import SessionSettings, open_session
+        from forceplan.service.remote.remote import serve_control
 
         settings = SessionSettings(
             connect=self.options.zenoh_connect, config_path=self.options.zenoh_config

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from rich.table import Table
 
-from service.telemetry import CycleTable
+from forceplan.service.analysis.telemetry import CycleTable
 
 __all__ = [
     "PAPER_TABLE1",

@@ -15,13 +15,13 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from adapters.egm.messages import MciState, MotorState, RobotFeedback
-from service.config import ExperimentConfig
-from service.kinematics import ArmKinematics
-from service.law import ForceLaw
-from service.supervisor import IN_CONTACT, State, Supervisor
-from service.tasks import ForceSchedule, Path
-from service.wrench import ToolLoad, WrenchProcessor
+from forceplan.adapters.egm.messages import MciState, MotorState, RobotFeedback
+from forceplan.service.config import ExperimentConfig
+from forceplan.service.core.kinematics import ArmKinematics
+from forceplan.service.core.law import ForceLaw
+from forceplan.service.core.supervisor import IN_CONTACT, State, Supervisor
+from forceplan.service.core.tasks import ForceSchedule, Path
+from forceplan.service.core.wrench import ToolLoad, WrenchProcessor
 
 FloatArray = NDArray[np.float64]
 log = logging.getLogger("forceplan.cycle")

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from service.vec import cross3
+from forceplan.service.core.vec import cross3
 
 __all__ = ["ToolLoad", "WrenchProcessor"]
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.telemetry import CycleTable
+from forceplan.service.analysis.telemetry import CycleTable
 
 
 def predicted_decay_rate(kp: float, ki: float, kf: float) -> float:

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from adapters.egm.axes import from_abb_axes, to_abb_axes
-from adapters.egm.messages import RobotFeedback
-from adapters.egm.transport import EgmSensorEndpoint
-from service.links import FloatArray, LinkSettings, register_link
+from forceplan.adapters.egm.axes import from_abb_axes, to_abb_axes
+from forceplan.adapters.egm.messages import RobotFeedback
+from forceplan.adapters.egm.transport import EgmSensorEndpoint
+from forceplan.service.runtime.links import FloatArray, LinkSettings, register_link
 
 
 class EgmLink:
-    """One arm over EGM: replies go to the robot's source address (see adapters.egm)."""
+    """One arm over EGM: replies go to the robot's source address (see forceplan.adapters.egm)."""
 
     def __init__(self, settings: LinkSettings) -> None:
         self._settings = settings

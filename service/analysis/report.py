@@ -15,9 +15,15 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
-from service.metrics import PAPER_TABLE1, Index, comparison_table, exp1_indexes, metrics_json
-from service.plots import plot_exp1
-from service.telemetry import read_recording
+from forceplan.service.analysis.metrics import (
+    PAPER_TABLE1,
+    Index,
+    comparison_table,
+    exp1_indexes,
+    metrics_json,
+)
+from forceplan.service.analysis.plots import plot_exp1
+from forceplan.service.analysis.telemetry import read_recording
 
 __all__ = ["ReportResult", "print_report", "report"]
 

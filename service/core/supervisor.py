@@ -13,7 +13,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import NDArray
 
-from service.config import SafetyConfig
+from forceplan.service.config import SafetyConfig
 
 FloatArray = NDArray[np.float64]
 log = logging.getLogger("forceplan.supervisor")

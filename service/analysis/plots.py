@@ -8,7 +8,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from service.telemetry import CycleTable
+from forceplan.service.analysis.telemetry import CycleTable
 
 __all__ = ["plot_exp1"]
 

@@ -1,6 +1,6 @@
 """Robot links: how the daemon talks to one arm, chosen by name in config.
 
-A link delivers robot feedback (SI, `adapters.egm.RobotFeedback`, whatever the wire) and
+A link delivers robot feedback (SI, `forceplan.adapters.egm.RobotFeedback`, whatever the wire) and
 sends targets. The control cycle only sees this interface; EGM/UDP and zenoh are two
 implementations registered in `LINKS`.
 """
@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from adapters.egm.messages import RobotFeedback
+from forceplan.adapters.egm.messages import RobotFeedback
 
 FloatArray = NDArray[np.float64]
 
@@ -93,7 +93,10 @@ def make_link(transport: str, settings: LinkSettings) -> RobotLink:
 
 def _import_builtin(transport: str) -> None:
     # Built-in links register themselves on import; import failures become one clear error.
-    modules = {"egm": "service.link_egm", "zenoh": "service.link_zenoh"}
+    modules = {
+        "egm": "forceplan.service.runtime.link_egm",
+        "zenoh": "forceplan.service.runtime.link_zenoh",
+    }
     module = modules.get(transport)
     if module is None:
         return

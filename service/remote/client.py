@@ -12,10 +12,10 @@ from typing import Any
 
 import zenoh
 
-from adapters.zenoh import keys
-from adapters.zenoh._typed import undeclare
-from adapters.zenoh.liveliness import watch_presence
-from adapters.zenoh.schemas import decode_reply, decode_state, encode_request
+from forceplan.adapters.zenoh import keys
+from forceplan.adapters.zenoh._typed import undeclare
+from forceplan.adapters.zenoh.liveliness import watch_presence
+from forceplan.adapters.zenoh.schemas import decode_reply, decode_state, encode_request
 
 
 class ControlClient:

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import FrameType
 
-from adapters.zenoh.config import SessionSettings, open_session
+from forceplan.adapters.zenoh.config import SessionSettings, open_session
 
 
 def run_router(
