@@ -1,88 +1,36 @@
-"""The service's view of an experiment file, validated with pydantic.
+"""The daemon's view of an experiment file, validated with pydantic.
 
-The file has `[cell]` (shared with the sim), `[controller]`, `[task]` and `[safety]`; the sim's
-`[sim]` table is ignored here. A broken file raises `ConfigError` naming the field.
+The file has `[cell]` (shared with the sim: `forceplan.adapters.cellfile`), and the daemon's
+own `[controller]`, `[task]` and `[safety]`; the sim's `[sim]` table is ignored here. A broken
+file raises `ConfigError` naming the file and the field, on one line.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-Vec3 = tuple[float, float, float]
+from forceplan.adapters.cellfile import (
+    CellConfig,
+    FileModel,
+    Vec3,
+    parse_toml,
+    read_text,
+    validate,
+)
+from forceplan.adapters.cellfile import ConfigError as ConfigError
+
 ROBOT_CYCLE_HZ = 250.0
-
-
-class ConfigError(ValueError):
-    """An experiment file that cannot be used; the message names the file and the field."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class ArmConfig(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
-    base_xyz: Vec3 = (0.0, 0.0, 0.0)
-    base_rpy: Vec3 = (0.0, 0.0, 0.0)
-    egm_port: int = Field(ge=1, le=65535)
-    # ABB measures axis 3 from the horizontal on parallel-linkage arms (IRB 2400): EGM joints
-    # are then converted at the wire (adapters/egm/axes.py).
-    j23_coupled: bool = False
-
-
-class ToolConfig(_Strict):
-    tcp_xyz: Vec3
-    tcp_rpy: Vec3 = (0.0, 0.0, 0.0)
-    mass: float = Field(ge=0.0, le=50.0)
-    com_xyz: Vec3 = (0.0, 0.0, 0.0)
-    tip_radius: float = Field(default=0.0, ge=0.0)
-
-
-class SurfaceConfig(_Strict):
-    """A plane through `point` with outward unit `normal` (towards the robot)."""
-
-    point: Vec3
-    normal: Vec3
-
-    @field_validator("normal")
-    @classmethod
-    def _unit(cls, value: Vec3) -> Vec3:
-        norm = math.sqrt(sum(c * c for c in value))
-        if not math.isfinite(norm) or norm < 1e-9:
-            raise ValueError("normal must be a non-zero finite vector")
-        if abs(norm - 1.0) > 1e-3:
-            raise ValueError(f"normal must be a unit vector (its norm is {norm:.6f})")
-        x, y, z = (c / norm for c in value)
-        return (x, y, z)
-
-
-class CellConfig(BaseModel):
-    # extra="ignore": the sim may keep its own keys in [cell] (e.g. surface kind).
-    model_config = ConfigDict(extra="ignore", frozen=True)
-    name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
-    urdf: str
-    arms: list[ArmConfig] = Field(min_length=1)
-    tool: ToolConfig
-    surface: SurfaceConfig | None = None
-
-    @model_validator(mode="after")
-    def _unique_arms(self) -> CellConfig:
-        names = [arm.name for arm in self.arms]
-        if len(set(names)) != len(names):
-            raise ValueError(f"arm names must be unique, got {names}")
-        return self
 
 
 Gain = float | Vec3
 
 
-class ControllerConfig(_Strict):
+class ControllerConfig(FileModel):
     """The outer force/motion loop (paper eq. 22–24). Gains in SI: m/N and m/(N·s).
 
     Per-axis gains are given in the task frame (t1, t2, n): the contact normal is the third.
@@ -127,12 +75,12 @@ class ControllerConfig(_Strict):
         return np.broadcast_to(np.asarray(gain, dtype=float), (3,)).copy()
 
 
-class HoldTrajectory(_Strict):
+class HoldTrajectory(FileModel):
     kind: Literal["hold"] = "hold"
     start: float = 0.0
 
 
-class LineTrajectory(_Strict):
+class LineTrajectory(FileModel):
     """From the task's start point to `start_point + displacement` over `duration` s."""
 
     kind: Literal["line"] = "line"
@@ -141,7 +89,7 @@ class LineTrajectory(_Strict):
     duration: float = Field(gt=0.0)
 
 
-class CircleTrajectory(_Strict):
+class CircleTrajectory(FileModel):
     """The paper's circle on the surface plane: x0 + r sin(2πt/T) e1 + r cos(2πt/T) e2, where
     e1 and e2 span the plane (e1 = `axis_1`, e2 = n × e1)."""
 
@@ -153,7 +101,7 @@ class CircleTrajectory(_Strict):
     axis_1: Vec3 = (1.0, 0.0, 0.0)
 
 
-class SinusoidTrajectory(_Strict):
+class SinusoidTrajectory(FileModel):
     """offset + amplitude (1 − cos(ω (t − start))) along `direction` (paper eq. 54)."""
 
     kind: Literal["sinusoid"] = "sinusoid"
@@ -169,13 +117,13 @@ Primitive = Annotated[
 ]
 
 
-class ConstantForce(_Strict):
+class ConstantForce(FileModel):
     kind: Literal["constant"] = "constant"
     start: float = 0.0
     value: float
 
 
-class ExponentialForce(_Strict):
+class ExponentialForce(FileModel):
     """initial + rise (1 − exp(−rate (t − start))) (the paper's profiles)."""
 
     kind: Literal["exponential"] = "exponential"
@@ -185,7 +133,7 @@ class ExponentialForce(_Strict):
     rate: float = Field(gt=0.0)
 
 
-class RampForce(_Strict):
+class RampForce(FileModel):
     """initial + slope (t − start) (the paper's insertion profile)."""
 
     kind: Literal["ramp"] = "ramp"
@@ -197,7 +145,7 @@ class RampForce(_Strict):
 ForceProfile = Annotated[ConstantForce | ExponentialForce | RampForce, Field(discriminator="kind")]
 
 
-class ApproachConfig(_Strict):
+class ApproachConfig(FileModel):
     clearance: float = Field(default=0.02, gt=0.0, le=0.5)  # m above the start point
     transfer_speed: float = Field(default=0.05, gt=0.0, le=0.5)  # m/s to the pre-contact point
     approach_speed: float = Field(default=0.005, gt=0.0, le=0.05)  # m/s along −n
@@ -206,12 +154,12 @@ class ApproachConfig(_Strict):
     max_travel: float = Field(default=0.06, gt=0.0)  # m of descent without contact ⇒ fault
 
 
-class RetractConfig(_Strict):
+class RetractConfig(FileModel):
     distance: float = Field(default=0.03, gt=0.0)
     speed: float = Field(default=0.02, gt=0.0)
 
 
-class TaskConfig(_Strict):
+class TaskConfig(FileModel):
     name: str = "task"
     duration: float = Field(gt=0.0)
     trajectory: list[Primitive] = Field(min_length=1)
@@ -229,7 +177,7 @@ class TaskConfig(_Strict):
         return stages
 
 
-class SafetyConfig(_Strict):
+class SafetyConfig(FileModel):
     max_force: float = Field(default=40.0, gt=0.0)  # N along the normal ⇒ retract + fault
     max_correction: float = Field(default=0.005, gt=0.0)  # m, |x_f| (anti-windup bound)
     max_reference_step: float = Field(default=0.002, gt=0.0)  # m per outer step
@@ -241,8 +189,7 @@ class SafetyConfig(_Strict):
     max_ik_failures: int = Field(default=5, ge=1)  # consecutive, then fault
 
 
-class ExperimentConfig(BaseModel):
-    model_config = ConfigDict(extra="ignore", frozen=True)
+class ExperimentConfig(FileModel):
     experiment: str
     cell: CellConfig
     controller: ControllerConfig = ControllerConfig()
@@ -264,24 +211,10 @@ class ExperimentConfig(BaseModel):
 
 def parse_experiment(text: str, source: Path = Path("<text>")) -> ExperimentConfig:
     """Validate an experiment file's text. Raises ConfigError naming the bad field."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    data = parse_toml(text, source)
     data.pop("sim", None)
-    try:
-        return ExperimentConfig.model_validate({**data, "source": source, "text": text})
-    except ValidationError as exc:
-        problems = "; ".join(
-            f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}" for err in exc.errors()
-        )
-        raise ConfigError(f"{source}: {problems}") from exc
+    return validate(ExperimentConfig, {**data, "source": source, "text": text}, source)
 
 
 def load_experiment(path: Path | str) -> ExperimentConfig:
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
-    return parse_experiment(text, path.resolve())
+    return parse_experiment(read_text(path), Path(path).resolve())

@@ -8,7 +8,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from forceplan.sim_robot.config import ArmConfig, CellConfig, SimArmConfig, SimConfig
+from forceplan.adapters.cellfile import ArmConfig, CellConfig
+from forceplan.sim_robot.config import SimArmConfig, SimConfig
 from forceplan.sim_robot.contact import PlaneContact
 from forceplan.sim_robot.ftsensor import FtSensor
 from forceplan.sim_robot.ik import DlsIk

@@ -12,8 +12,9 @@ import argparse
 import logging
 import sys
 
+from forceplan.adapters.cellfile import ConfigError
 from forceplan.sim_robot.cell import Cell
-from forceplan.sim_robot.config import ConfigError, load_config
+from forceplan.sim_robot.config import load_config
 from forceplan.sim_robot.runner import Stopper, run
 from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
 

@@ -1,79 +1,32 @@
 """The sim's view of an experiment file: `[cell]` (shared with the service) and `[sim]` (ours).
 
-Both are pydantic v2 models with ``extra="forbid"``: a misspelt key or a wrong value is refused
-with a message that names the field. Other top-level tables (`[controller]`, `[task]`,
-`[safety]`, ...) belong to the service and are ignored here. SI units throughout (m, rad, N, s).
+`[cell]` is the one model in `forceplan.adapters.cellfile`; `[sim]` is built on the same
+`FileModel`: a misspelt key, a NaN or a wrong value is refused with one line that names the
+field. Other top-level tables (`[controller]`, `[task]`, `[safety]`, ...) belong to the service
+and are ignored here. SI units throughout (m, rad, N, s).
 """
 
 from __future__ import annotations
 
-import math
-import tomllib
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-# ----------------------------------------------------------------------------------- [cell]
-
-
-class ArmConfig(_Strict):
-    name: str
-    base_xyz: Vec3 = [0.0, 0.0, 0.0]
-    base_rpy: Vec3 = [0.0, 0.0, 0.0]
-    egm_port: int = Field(ge=1, le=65535)
-    j23_coupled: bool = False  # EGM joints in ABB's axis angles (axis 3 from the horizontal)
-
-
-class ToolConfig(_Strict):
-    tcp_xyz: Vec3
-    tcp_rpy: Vec3 = [0.0, 0.0, 0.0]
-    mass: float = Field(ge=0.0)
-    com_xyz: Vec3 = [0.0, 0.0, 0.0]
-    tip_radius: float = Field(ge=0.0)
-
-
-class SurfaceConfig(_Strict):
-    point: Vec3
-    normal: Vec3
-
-    @field_validator("normal")
-    @classmethod
-    def _unit(cls, n: list[float]) -> list[float]:
-        norm = math.sqrt(sum(c * c for c in n))
-        if not 0.99 < norm < 1.01:
-            raise ValueError(f"normal must be a unit vector (norm {norm:.4f})")
-        return [c / norm for c in n]
-
-
-class CellConfig(_Strict):
-    name: str
-    urdf: str
-    arms: list[ArmConfig] = Field(min_length=1)
-    tool: ToolConfig
-    surface: SurfaceConfig | None = None
-
-    @field_validator("arms")
-    @classmethod
-    def _unique(cls, arms: list[ArmConfig]) -> list[ArmConfig]:
-        names = [a.name for a in arms]
-        if len(set(names)) != len(names):
-            raise ValueError(f"arm names must be unique: {names}")
-        return arms
-
+from forceplan.adapters.cellfile import (
+    CellConfig,
+    ConfigError,
+    FileModel,
+    Vec6,
+    parse_toml,
+    read_text,
+    validate,
+)
 
 # ------------------------------------------------------------------------------------ [sim]
 
 
-class MotionConfig(_Strict):
+class MotionConfig(FileModel):
     """The EGM motion layer (EGMActJoint/EGMActPose and EGMRunJoint/EGMRunPose arguments)."""
 
     gain_k: float = Field(
@@ -89,17 +42,17 @@ class MotionConfig(_Strict):
     ik_tol_m: float = Field(default=1e-6, gt=0.0)
 
 
-class FtSensorConfig(_Strict):
+class FtSensorConfig(FileModel):
     """6-axis F/T sensor at the flange. Defaults: an ATI Gamma class lab sensor."""
 
     noise_force_std: float = Field(default=0.05, ge=0.0)  # N, per reading (ATI Gamma ~ 1/40 N res.)
     noise_torque_std: float = Field(default=0.002, ge=0.0)  # N·m, per reading
-    bias: Vec6 = [0.3, -0.2, 0.5, 0.01, -0.01, 0.005]  # N, N·m: an un-tared sensor's offset
+    bias: Vec6 = (0.3, -0.2, 0.5, 0.01, -0.01, 0.005)  # N, N·m: an un-tared sensor's offset
     lowpass_hz: float = Field(default=200.0, ge=0.0)  # first-order LP on the signal; 0 = none
     delay_s: float = Field(default=0.002, ge=0.0, le=0.1)  # transport/processing delay of a sample
 
 
-class ContactConfig(_Strict):
+class ContactConfig(FileModel):
     """Contact between the probe's spherical tip and `[cell.surface]`.
 
     `rigid`: a hard plane; the stiffness is the series stiffness of the surface, the probe, the
@@ -115,7 +68,7 @@ class ContactConfig(_Strict):
     friction_v_eps: float = Field(default=1e-3, gt=0.0)  # m/s, regularisation speed of the friction
 
 
-class SupervisionConfig(_Strict):
+class SupervisionConfig(FileModel):
     collision_force_n: float = Field(default=150.0, gt=0.0)  # |contact force| -> protective stop
     collision_torque_nm: float = Field(default=300.0, gt=0.0)  # |J^T F| on any joint -> stop
     joint_margin_rad: float = Field(
@@ -124,12 +77,12 @@ class SupervisionConfig(_Strict):
     speed_factor: float = Field(default=1.1, ge=1.0)  # measured |dq| > factor * limit -> stop
 
 
-class SimArmConfig(_Strict):
+class SimArmConfig(FileModel):
     name: str
     initial_joints: Vec6  # rad
 
 
-class SimConfig(_Strict):
+class SimConfig(FileModel):
     cycle_ms: int = Field(default=4, ge=4, le=400)  # EGM sample period, a multiple of 4 ms
     physics_hz: int = Field(default=1000, ge=1000, le=20000)  # integrator and servo (PID) rate
     comm_timeout_s: float = Field(default=1.0, gt=0.0)  # no sensor message this long: session ends
@@ -143,7 +96,7 @@ class SimConfig(_Strict):
     ft: FtSensorConfig = Field(default_factory=FtSensorConfig)
     contact: ContactConfig = Field(default_factory=ContactConfig)
     supervision: SupervisionConfig = Field(default_factory=SupervisionConfig)
-    arms: list[SimArmConfig] = Field(min_length=1)
+    arms: tuple[SimArmConfig, ...] = Field(min_length=1)
 
     @field_validator("cycle_ms")
     @classmethod
@@ -169,7 +122,7 @@ class SimConfig(_Strict):
 class SimFile(BaseModel):
     """The parts of an experiment file the sim reads; other tables are ignored."""
 
-    model_config = ConfigDict(extra="ignore", frozen=True)
+    model_config = ConfigDict(extra="ignore", frozen=True, allow_inf_nan=False)
     cell: CellConfig
     sim: SimConfig
 
@@ -182,32 +135,19 @@ class SimFile(BaseModel):
         return self
 
 
-class ConfigError(Exception):
-    """The experiment file cannot be used; the message names the field."""
-
-
 def load_config(path: str | Path) -> tuple[SimFile, Path]:
     """Read and validate; returns the config and the resolved URDF path."""
     p = Path(path)
-    try:
-        raw = tomllib.loads(p.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{p}: {exc}") from exc
-    return parse_config(raw, p.parent)
+    return parse_config(parse_toml(read_text(p), p), p.parent, source=p)
 
 
-def parse_config(raw: dict[str, object], folder: Path) -> tuple[SimFile, Path]:
-    try:
-        cfg = SimFile.model_validate(raw)
-    except ValidationError as exc:
-        lines = []
-        for err in exc.errors():
-            where = ".".join(str(x) for x in err["loc"])
-            lines.append(f"  {where}: {err['msg']}")
-        raise ConfigError("invalid config:\n" + "\n".join(lines)) from exc
+def parse_config(
+    raw: dict[str, object], folder: Path, source: Path | str = "<config>"
+) -> tuple[SimFile, Path]:
+    cfg = validate(SimFile, dict(raw), source)
     urdf = (folder / cfg.cell.urdf).resolve()
     if not urdf.is_file():
-        raise ConfigError(f"cell.urdf: no such file {urdf}")
+        raise ConfigError(f"{source}: cell.urdf: no such file {urdf}")
     return cfg, urdf
 
 

@@ -23,18 +23,20 @@ added at tool0·tcp, and the tool's mass/com is added to link 6 so the servo car
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from forceplan.sim_robot.config import ToolConfig
+from forceplan.adapters.cellfile import ToolConfig
 from forceplan.sim_robot.motors import DriveParams
 
 F64 = NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
-def rpy_to_matrix(rpy: list[float] | F64) -> F64:
+def rpy_to_matrix(rpy: Sequence[float] | F64) -> F64:
     m: F64 = np.asarray(pin.rpy.rpyToMatrix(float(rpy[0]), float(rpy[1]), float(rpy[2])))
     return m
 

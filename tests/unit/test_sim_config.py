@@ -8,7 +8,8 @@ from typing import Any
 
 import pytest
 
-from forceplan.sim_robot.config import ConfigError, load_config, parse_config
+from forceplan.adapters.cellfile import ConfigError
+from forceplan.sim_robot.config import load_config, parse_config
 from forceplan.sim_robot.scenarios import EXP1, load_raw
 
 
