@@ -144,9 +144,12 @@ class CellConfig(FileModel):
 
 def describe_errors(exc: ValidationError) -> str:
     """Pydantic's errors as `field.path: message; ...` on one line."""
-    return "; ".join(
-        f"{'.'.join(str(p) for p in err['loc']) or '(file)'}: {err['msg']}" for err in exc.errors()
-    )
+    problems = []
+    for err in exc.errors():
+        where = ".".join(str(p) for p in err["loc"])
+        message = err["msg"].removeprefix("Value error, ")
+        problems.append(f"{where}: {message}" if where else message)
+    return "; ".join(problems)
 
 
 def read_text(path: Path | str) -> str:

@@ -150,6 +150,10 @@ class ApproachConfig(FileModel):
     transfer_speed: float = Field(default=0.05, gt=0.0, le=0.5)  # m/s to the pre-contact point
     approach_speed: float = Field(default=0.005, gt=0.0, le=0.05)  # m/s along −n
     contact_force: float = Field(default=0.5, gt=0.0)  # N along n that means "in contact"
+    # Contact is believed only when the force stays above contact_force this many robot
+    # cycles in a row and the TCP is this near the nominal surface (else: fault).
+    contact_cycles: int = Field(default=2, ge=1, le=25)
+    contact_tolerance: float = Field(default=0.01, gt=0.0, le=0.1)  # m
     settle_time: float = Field(default=0.5, ge=0.0)  # s at F_d(0) before the task clock runs
     max_travel: float = Field(default=0.06, gt=0.0)  # m of descent without contact ⇒ fault
 
@@ -179,6 +183,9 @@ class TaskConfig(FileModel):
 
 class SafetyConfig(FileModel):
     max_force: float = Field(default=40.0, gt=0.0)  # N along the normal ⇒ retract + fault
+    # Setpoints (task profiles, set-force) stay this far below max_force.
+    setpoint_margin: float = Field(default=5.0, ge=0.0)  # N
+    max_force_noise: float = Field(default=0.5, gt=0.0)  # N std at rest before the descent
     max_correction: float = Field(default=0.005, gt=0.0)  # m, |x_f| (anti-windup bound)
     max_reference_step: float = Field(default=0.002, gt=0.0)  # m per outer step
     max_reference_speed: float = Field(default=0.1, gt=0.0)  # m/s
@@ -204,9 +211,50 @@ class ExperimentConfig(FileModel):
             raise ValueError("cell.surface is required: the task is defined on a surface")
         return self
 
+    @model_validator(mode="after")
+    def _physical_task(self) -> ExperimentConfig:
+        check_task(self.task, self.safety)
+        return self
+
+    @property
+    def force_setpoint_range(self) -> tuple[float, float]:
+        """(exclusive low, inclusive high) N: above the contact threshold (a force that
+        pushes), and the force limit less its margin."""
+        return setpoint_range(self.task, self.safety)
+
     @property
     def urdf_path(self) -> Path:
         return (self.source.parent / self.cell.urdf).resolve()
+
+
+def setpoint_range(task: TaskConfig, safety: SafetyConfig) -> tuple[float, float]:
+    return task.approach.contact_force, safety.max_force - safety.setpoint_margin
+
+
+def check_task(task: TaskConfig, safety: SafetyConfig) -> None:
+    """A task the arm can do safely: its force profile pushes (above the contact threshold)
+    and stays under the limit with its margin over the whole task, sampled every 10 ms."""
+    from forceplan.service.core.tasks import ForceSchedule  # (tasks imports this module)
+
+    low, high = setpoint_range(task, safety)
+    if high <= low:
+        raise ValueError(
+            f"safety.max_force {safety.max_force:g} N less setpoint_margin "
+            f"{safety.setpoint_margin:g} N leaves no setpoint above the contact threshold"
+        )
+    schedule = ForceSchedule(task.force)
+    times = np.linspace(0.0, task.duration, max(2, int(task.duration * 100) + 1))
+    forces = np.array([schedule(float(t))[0] for t in times])
+    for t, force in (
+        (times[forces.argmin()], forces.min()),
+        (times[forces.argmax()], forces.max()),
+    ):
+        if not low < force <= high:
+            raise ValueError(
+                f"task.force: F_d({t:.2f} s) = {force:.2f} N is outside ({low:g}, {high:g}] N: "
+                "a setpoint must push harder than approach.contact_force and stay "
+                "setpoint_margin below safety.max_force"
+            )
 
 
 def parse_experiment(text: str, source: Path = Path("<text>")) -> ExperimentConfig:

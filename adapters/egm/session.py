@@ -24,7 +24,15 @@ Robot sequence tracking (:class:`SensorSession`), with ``d = (seqno - newest) mo
   or (with ``max_age`` set) older than ``max_age`` by the latency estimate below ->
   :class:`Stale` (dropped);
 - another address while the session is up -> :class:`Dropped` ("foreign_peer"), not decoded;
+- an address that ``admit_address`` refuses -> :class:`Dropped` ("foreign_address"), not decoded;
 - undecodable -> :class:`Dropped` with the :class:`~adapters.egm.codec.EgmDecodeError` reason.
+
+Who may become the robot: a session ("first", "new_peer", "restart") opens only after
+``admit_after`` consecutive plausible feedbacks from one address: seqno +1 each, ``tm`` going
+forward by at most ``max_tm_step_ms`` and, with ``require_ready``, motors on and the MCI
+running. Until then each datagram
+is dropped as "admitting" (or "implausible" when it fails a check), so a stranger's datagram
+never opens a session, never receives a reply and never moves the arm.
 
 Age estimate for ``max_age``: ``offset = now_ms - tm`` is tracked as a running minimum (the
 fastest delivery seen, allowed to creep up by ``drift_allowance`` ms per ms to follow clock
@@ -35,6 +43,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -203,6 +212,15 @@ class _DropLog:
             logger.debug("%s: dropped (%s): %s", self._name, reason, detail)
 
 
+def _implausible(fb: RobotFeedback) -> str | None:
+    """Why `fb` cannot come from a robot ready for EGM motion, or None."""
+    if fb.motor_state is not MotorState.ON:
+        return f"motors {fb.motor_state.name.lower()}"
+    if fb.mci_state is not MciState.RUNNING:
+        return f"MCI {fb.mci_state.name.lower()}"
+    return None
+
+
 def _ms_since(start: float, now: float) -> int:
     return max(0, round((now - start) * 1000.0)) % _U32
 
@@ -222,11 +240,19 @@ class SensorSession:
         max_age: if set, drop datagrams estimated older than this many seconds.
         drift_allowance: creep rate of the minimum-latency estimate (ms per ms).
         log_interval: minimum seconds between WARNING logs per drop reason.
+        admit_address: which source addresses may be the robot (None: any).
+        admit_after: consecutive plausible feedbacks before a session opens (1: the first).
+        require_ready: a plausible feedback also reports motors on and the MCI running.
+        max_tm_step_ms: the largest forward step of ``tm`` between admission feedbacks.
     """
 
     def __init__(
         self,
         *,
+        admit_address: Callable[[Address], bool] | None = None,
+        admit_after: int = 1,
+        require_ready: bool = False,
+        max_tm_step_ms: int = 100,
         session_timeout: float = 0.5,
         reorder_window: int = 64,
         stale_tm_ms: int = 1000,
@@ -256,6 +282,14 @@ class SensorSession:
         self._lost_reported = False
         self._cmd_seqno = 0
         self._cmd_start: float | None = None
+        self.admit_address = admit_address
+        self.admit_after = max(1, admit_after)
+        self.require_ready = require_ready
+        self.max_tm_step_ms = max_tm_step_ms
+        self.gaps = 0
+        """Robot datagrams missing in sequence gaps (accepted sessions only)."""
+        # (address, plausible feedbacks in a row, last seqno, last tm) of a would-be robot
+        self._candidate: tuple[Address, int, int, int | None] | None = None
 
     @property
     def drops(self) -> Counter[str]:
@@ -286,6 +320,8 @@ class SensorSession:
         return [Dropped(reason, detail, addr)]
 
     def _receive(self, data: bytes, addr: Address, now: float) -> list[EgmEvent]:
+        if self.admit_address is not None and not self.admit_address(addr):
+            return self._drop("foreign_address", "not the configured robot address", addr, now)
         new_peer = False
         if self.peer is not None and addr != self.peer:
             if self.is_active(now):
@@ -320,9 +356,13 @@ class SensorSession:
                     self._log.drop("stale", f"seqno {fb.seqno} {stale:.1f} ms old", now)
                     return [Stale(fb.seqno, stale)]
                 if d > 1:
+                    self.gaps += d - 1
                     events.append(SequenceGap(d - 1, (self._newest_seqno + 1) % _U32, fb.seqno))
 
         if start_reason is not None:
+            refused = self._admission(fb, addr)
+            if refused is not None:
+                return self._drop(refused[0], refused[1], addr, now)
             self.peer = addr
             self.sessions += 1
             self._min_offset = None
@@ -343,6 +383,29 @@ class SensorSession:
         self.accepted += 1
         events.append(FeedbackReceived(fb, addr, now))
         return events
+
+    def _admission(self, fb: RobotFeedback, addr: Address) -> tuple[str, str] | None:
+        """None when `fb` completes the admission of a new session from `addr`; otherwise
+        the drop reason and detail."""
+        problem = _implausible(fb) if self.require_ready else None
+        if problem is not None:
+            self._candidate = None
+            return "implausible", problem
+        count = 1
+        if self._candidate is not None:
+            c_addr, c_count, c_seqno, c_tm = self._candidate
+            step = None if fb.time_ms is None or c_tm is None else (fb.time_ms - c_tm) % _U32
+            if (
+                c_addr == addr
+                and fb.seqno == (c_seqno + 1) % _U32
+                and (step is None or 0 < step <= self.max_tm_step_ms)
+            ):
+                count = c_count + 1
+        if count < self.admit_after:
+            self._candidate = (addr, count, fb.seqno, fb.time_ms)
+            return "admitting", f"{count} of {self.admit_after} plausible feedbacks"
+        self._candidate = None
+        return None
 
     def _stale_age(self, fb: RobotFeedback, now: float) -> float | None:
         if fb.time_ms is None:

@@ -20,7 +20,10 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import socket
 import time
+from collections import deque
 from types import TracebackType
 from typing import Self
 
@@ -31,15 +34,43 @@ from forceplan.adapters.egm.messages import RobotFeedback, SensorCommand
 from forceplan.adapters.egm.session import (
     Address,
     CommandReceived,
+    Dropped,
     EgmEvent,
     FeedbackReceived,
     RobotSession,
     SensorSession,
+    SequenceGap,
+    SessionLost,
+    SessionStarted,
 )
 
 __all__ = ["EgmClosedError", "EgmRobotEndpoint", "EgmSensorEndpoint"]
 
 logger = logging.getLogger("forceplan.egm")
+
+# A burst of robot datagrams (~150 B each at 250 Hz) must not overflow the kernel's queue while
+# the loop is busy: ask for 1 MiB (Linux caps it at net.core.rmem_max and reports what it gave).
+RECEIVE_BUFFER_BYTES = 1 << 20
+EVENT_QUEUE = 256  # session events kept for the owner; older ones are dropped and counted
+
+
+def kernel_drops(sock: socket.socket) -> int | None:
+    """Datagrams the kernel dropped on `sock` (its receive queue was full), where the OS says:
+    the `drops` column of /proc/net/udp{,6} for the socket's inode (Linux). None elsewhere."""
+    inode = os.fstat(sock.fileno()).st_ino
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(table) as rows:
+                for row in rows:
+                    fields = row.split()
+                    if len(fields) >= 13 and fields[9] == str(inode):
+                        return int(fields[12])
+        except OSError:
+            return None
+    return None
+
+
+_REPORTED_DROPS = frozenset({"foreign_address", "foreign_peer", "implausible"})
 
 
 class EgmClosedError(EgmError):
@@ -73,18 +104,30 @@ class _Endpoint:
         self._lost_future: asyncio.Future[None] = self._loop.create_future()
         self._count = 0  # values put in the latest-value slot
         self._returned = 0  # value count at the last next_*() return
+        self._superseded = 0
         self.received = 0
         """Datagrams received (valid or not)."""
         self.sent = 0
         """Datagrams sent."""
         self.socket_errors = 0
         """Errors reported by the socket (error_received)."""
+        self.receive_buffer = 0
+        """The socket's receive buffer, bytes, as the kernel granted it."""
 
     async def _bind(self, local_addr: tuple[str, int]) -> None:
         transport, _ = await self._loop.create_datagram_endpoint(
             lambda: _Protocol(self), local_addr=local_addr
         )
         self._transport = transport
+        sock = transport.get_extra_info("socket")
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+            self.receive_buffer = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+
+    def kernel_drops(self) -> int | None:
+        """Datagrams the kernel dropped for this socket (None where the OS does not say)."""
+        sock = None if self._transport is None else self._transport.get_extra_info("socket")
+        return None if sock is None else kernel_drops(sock)
 
     @property
     def local_address(self) -> Address:
@@ -105,9 +148,15 @@ class _Endpoint:
         self._count += 1
         self._wakeup.set()
 
+    @property
+    def superseded(self) -> int:
+        """Values that a newer one replaced before anybody took them (newest wins)."""
+        return self._superseded
+
     async def _wait_newer(self, timeout: float | None) -> bool:
         """Wait for a value newer than the last one returned; False on timeout."""
         if self._count != self._returned:  # already here: no timer, no wait
+            self._superseded += self._count - self._returned - 1
             self._returned = self._count
             return True
         try:
@@ -119,6 +168,7 @@ class _Endpoint:
                     await self._wakeup.wait()
         except TimeoutError:
             return False
+        self._superseded += self._count - self._returned - 1
         self._returned = self._count
         return True
 
@@ -177,6 +227,10 @@ class EgmSensorEndpoint(_Endpoint):
         """`time.perf_counter()` when the newest feedback arrived (the loop's clock may
         have only millisecond resolution, too coarse to time a control step)."""
         self._timer: asyncio.TimerHandle | None = None
+        self.events: deque[EgmEvent] = deque(maxlen=EVENT_QUEUE)
+        """Session events other than feedback (SessionStarted, SessionLost, SequenceGap,
+        Dropped for foreign addresses), oldest first, for the owner to drain."""
+        self.events_overflowed = 0
 
     @classmethod
     async def open(
@@ -216,6 +270,12 @@ class EgmSensorEndpoint(_Endpoint):
                 self.latest = ev
                 self.latest_arrival_perf = time.perf_counter()
                 self._publish()
+            elif isinstance(ev, SessionStarted | SessionLost | SequenceGap | Dropped):
+                if isinstance(ev, Dropped) and ev.reason not in _REPORTED_DROPS:
+                    continue  # decode errors are counted in drops, not queued one by one
+                if len(self.events) == self.events.maxlen:
+                    self.events_overflowed += 1
+                self.events.append(ev)
 
     def _arm_timer(self) -> None:
         if self._timer is not None:

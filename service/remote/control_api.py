@@ -8,13 +8,9 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
+from forceplan.service.core.cycle import CommandRefused
 
-class CommandRejected(Exception):  # noqa: N818 (a refusal, not an error)
-    """A command was refused; `reason` says why in words an operator understands."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
+CommandRejected = CommandRefused  # the name remote code has always used
 
 
 class ControlApi(Protocol):
@@ -45,9 +41,11 @@ class ControlApi(Protocol):
         ...
 
     def set_force(self, newtons: float) -> None:
-        """Override the desired normal force. Refused beyond the configured force limit."""
+        """Override the desired normal force. Refused unless it pushes (above the contact
+        threshold) and stays the setpoint margin below the force limit."""
         ...
 
     def load_task(self, toml_text: str) -> None:
-        """Replace the task from an experiment-file text. Refused unless idle/done."""
+        """Replace [task] (and [controller]) from an experiment-file text. Refused unless
+        idle/done, or when it tries to change [cell] or [safety]; never starts by itself."""
         ...

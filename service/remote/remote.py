@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Mapping, Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import zenoh
 
@@ -22,6 +22,7 @@ from forceplan.adapters.zenoh.commands import CommandServer
 from forceplan.adapters.zenoh.liveliness import Presence
 from forceplan.adapters.zenoh.schemas import LoadTask, SetForce, error_reply, ok_reply
 from forceplan.adapters.zenoh.state import StatePublisher
+from forceplan.service.core.cycle import StepRecord
 from forceplan.service.remote.control_api import CommandRejected, ControlApi
 
 
@@ -43,21 +44,7 @@ def dispatch(api: ControlApi, name: str, request: object) -> bytes:
     return ok_reply()
 
 
-class StepLike(Protocol):
-    """The fields of `service.cycle.StepOutput` a snapshot is made of."""
-
-    t: float
-    state: Any
-    outer: bool
-    x: Any
-    x_d: Any
-    f: Any
-    f_d: Any
-    e_f: Any
-    x_f: Any
-
-
-def snapshot_from_step(out: StepLike) -> dict[str, Any]:
+def snapshot_from_step(out: StepRecord) -> dict[str, Any]:
     """The documented `StateSnapshot` of one control step (numpy left to the encoder)."""
     return {
         "t": float(out.t),
@@ -103,8 +90,8 @@ class RemoteControl:
     def publish(self, arm: str, snapshot: Mapping[str, Any]) -> bool:
         return self.publishers[arm].publish(snapshot)
 
-    def on_step(self, arm: str, out: StepLike, _controller: object = None) -> None:
-        """A daemon step listener (`(arm, StepOutput, ArmController)`): publish that step."""
+    def on_step(self, arm: str, out: StepRecord) -> None:
+        """A daemon step listener (`(arm, StepRecord)`): publish that step."""
         publisher = self.publishers.get(arm)
         if publisher is not None:
             publisher.publish_lazy(lambda: snapshot_from_step(out))

@@ -26,7 +26,13 @@ from forceplan.adapters.zenoh.robot_codec import (
     decode_feedback,
     encode_target,
 )
-from forceplan.service.runtime.links import FloatArray, LinkSettings, register_link
+from forceplan.service.core.robot import ArmTarget, LinkEvent, RobotState
+from forceplan.service.runtime.links import (
+    LinkSettings,
+    RobotClock,
+    register_link,
+    state_from_feedback,
+)
 
 _MSGPACK = zenoh.Encoding("application/msgpack")
 
@@ -45,6 +51,9 @@ class ZenohLink:
         self._last_seqno: int | None = None
         self._seqno = 0
         self.arrival: float | None = None
+        self._epoch = 0
+        self._clock = RobotClock()
+        self._events: list[LinkEvent] = []
 
     @property
     def name(self) -> str:
@@ -107,12 +116,27 @@ class ZenohLink:
         if self._last_seqno is not None and item.seqno != 0 and item.seqno <= self._last_seqno:
             self._drops["stale"] += 1
             return
+        now = self._loop.time() if self._loop is not None else 0.0
+        if self._last_seqno is None or (item.seqno == 0 and self._last_seqno != 0):
+            self._epoch += 1
+            self._events.append(LinkEvent("session_started", f"robot seqno {item.seqno}", now))
         self._last_seqno = item.seqno
         self._latest = item
-        self.arrival = self._loop.time() if self._loop is not None else None
+        self.arrival = now
         self._fresh.set()
 
-    async def next_feedback(self, timeout: float | None) -> RobotFeedback | None:
+    async def next_state(self, timeout: float | None) -> RobotState | None:
+        feedback = await self._next_feedback(timeout)
+        if feedback is None:
+            return None
+        t = self._clock.seconds(feedback.time_ms, self._epoch)
+        return state_from_feedback(feedback, t, self._epoch)
+
+    def take_events(self) -> list[LinkEvent]:
+        events, self._events = self._events, []
+        return events
+
+    async def _next_feedback(self, timeout: float | None) -> RobotFeedback | None:
         if self._session is None:
             raise RuntimeError(f"{self.name}: link not open")
         if self._latest is self._returned:
@@ -126,19 +150,19 @@ class ZenohLink:
         self._returned = self._latest
         return self._latest
 
-    def send_joint_target(self, joints: FloatArray, joint_speeds: FloatArray | None) -> bool:
-        return self._send(Target(seqno=self._seqno, joints=joints, joint_speeds=joint_speeds))
-
-    def send_pose_target(
-        self, position: FloatArray, quaternion: FloatArray, cartesian_speeds: FloatArray | None
-    ) -> bool:
-        target = Target(
-            seqno=self._seqno,
-            position=position,
-            quaternion=quaternion,
-            cartesian_speeds=cartesian_speeds,
+    def send(self, target: ArmTarget) -> bool:
+        if self._settings.command_mode == "pose":
+            return self._send(
+                Target(
+                    seqno=self._seqno,
+                    position=target.position,
+                    quaternion=target.quaternion,
+                    cartesian_speeds=target.cartesian_speeds,
+                )
+            )
+        return self._send(
+            Target(seqno=self._seqno, joints=target.joints, joint_speeds=target.joint_speeds)
         )
-        return self._send(target)
 
     def _send(self, target: Target) -> bool:
         """Raises ValueError for a malformed target (as the EGM link does)."""

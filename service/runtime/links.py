@@ -14,9 +14,13 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from forceplan.adapters.egm.messages import RobotFeedback
+from forceplan.adapters.cellfile import RobotAddress
+from forceplan.adapters.egm.messages import MciState, MotorState, RobotFeedback
+from forceplan.service.core.robot import ArmTarget, LinkEvent, RobotMode, RobotState
 
 FloatArray = NDArray[np.float64]
+UINT32_MS = 2**32
+CYCLE_S = 0.004
 
 
 @dataclass(frozen=True)
@@ -30,11 +34,14 @@ class LinkSettings:
     zenoh_endpoints: tuple[str, ...] = ()
     zenoh_config_path: str | None = None
     j23_coupled: bool = False  # EGM only: the robot speaks ABB axis angles (axes.py)
+    robot: RobotAddress | None = None  # EGM only: who may be the robot (None: anyone)
+    admit_after: int = 1  # EGM only: plausible feedbacks in a row before a session opens
+    command_mode: str = "joint"  # "joint" or "pose": which half of an ArmTarget is sent
 
 
 class RobotLink(Protocol):
     """One arm's connection. `open`/`close` are idempotent; nothing here raises on bad input
-    from the wire: it is counted in `drops` and the caller sees only valid feedback."""
+    from the wire: it is counted in `drops` and the caller sees only valid states."""
 
     @property
     def name(self) -> str: ...
@@ -43,28 +50,66 @@ class RobotLink(Protocol):
 
     async def close(self) -> None: ...
 
-    async def next_feedback(self, timeout: float | None) -> RobotFeedback | None:
-        """The newest feedback not yet returned, or None after `timeout` seconds."""
+    async def next_state(self, timeout: float | None) -> RobotState | None:
+        """The newest robot state not yet returned, or None after `timeout` seconds."""
         ...
 
-    def send_joint_target(self, joints: FloatArray, joint_speeds: FloatArray | None) -> bool:
-        """Send a joint target (rad) with optional speed feed-forward (rad/s).
-        False when no robot session is up yet (nothing sent)."""
+    def send(self, target: ArmTarget) -> bool:
+        """Send the target (joint or pose half, by `LinkSettings.command_mode`). False when no
+        robot session is up (nothing sent)."""
         ...
 
-    def send_pose_target(
-        self, position: FloatArray, quaternion: FloatArray, cartesian_speeds: FloatArray | None
-    ) -> bool:
-        """Send a TCP pose target (m, [w, x, y, z]) with optional speeds (m/s, rad/s)."""
+    def take_events(self) -> list[LinkEvent]:
+        """Session events since the last call, oldest first."""
         ...
 
     def drops(self) -> dict[str, int]:
-        """Counted rejects by reason."""
+        """Counted rejects and losses by reason."""
         ...
 
     def arrival_time(self) -> float | None:
-        """`time.perf_counter()` at which the newest returned feedback arrived."""
+        """`time.perf_counter()` at which the newest returned state arrived."""
         ...
+
+
+class RobotClock:
+    """A robot's uint32 millisecond clock as continuous seconds over the link's life.
+
+    A uint32 wrap continues; a new session (epoch) continues one cycle after the last time
+    seen, wherever the new session's clock starts."""
+
+    def __init__(self) -> None:
+        self._last_ms: int | None = None
+        self._offset_ms = 0
+        self._epoch = 0
+        self._fallback_cycles = 0
+
+    def seconds(self, time_ms: int | None, epoch: int) -> float:
+        if time_ms is None:  # a robot without tm: count cycles
+            self._fallback_cycles += 1
+            return self._fallback_cycles * CYCLE_S
+        if self._last_ms is not None:
+            if epoch != self._epoch:
+                self._offset_ms += self._last_ms - time_ms + round(CYCLE_S * 1000)
+            elif time_ms < self._last_ms and self._last_ms - time_ms > UINT32_MS // 2:
+                self._offset_ms += UINT32_MS
+        self._epoch = epoch
+        self._last_ms = time_ms
+        return (time_ms + self._offset_ms) / 1000.0
+
+
+def state_from_feedback(feedback: RobotFeedback, t: float, epoch: int) -> RobotState:
+    """The core's view of an EGM-shaped feedback (the EGM and zenoh links both carry one)."""
+    modes = {MciState.RUNNING: RobotMode.RUNNING, MciState.STOPPED: RobotMode.STOPPED}
+    mode = RobotMode.ERROR if feedback.mci_state is MciState.ERROR else RobotMode.UNKNOWN
+    return RobotState(
+        t=t,
+        epoch=epoch,
+        joints=feedback.joints,
+        wrench=feedback.measured_force,
+        motors_on=feedback.motor_state is not MotorState.OFF,
+        mode=modes.get(feedback.mci_state, mode),
+    )
 
 
 LinkFactory = Callable[[LinkSettings], RobotLink]

@@ -1,9 +1,10 @@
 """One contract for every robot link, run against EGM/UDP and zenoh (real loopback sockets).
 
 Each subclass supplies the link and a robot side speaking that link's wire. The contract:
-no session -> nothing sent and feedback times out; feedback in (SI, force included); targets
-out once the robot has been heard; newest feedback wins; bad payloads are counted, never
-raised, and the link keeps working; open/close are idempotent.
+no session -> nothing sent and feedback times out; robot state in (SI, force included, robot
+time in seconds, a session epoch); targets out once the robot has been heard; newest state
+wins; a restarted robot is a new epoch with a `session_started` event and continuous time;
+bad payloads are counted, never raised, and the link keeps working; open/close idempotent.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from forceplan.adapters.egm.transport import EgmRobotEndpoint
 from forceplan.adapters.zenoh import keys
 from forceplan.adapters.zenoh.config import SessionSettings, open_session
 from forceplan.adapters.zenoh.robot_codec import decode_target, encode_feedback
+from forceplan.service.core.robot import ArmTarget, RobotState
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
 from tests.integration.zenoh_procs import free_port
 
@@ -43,6 +45,10 @@ class RobotSide(ABC):
 
     @abstractmethod
     def send_raw(self, data: bytes) -> None: ...
+
+    @abstractmethod
+    def restart(self) -> None:
+        """Start a new robot session (seqno from 0, the robot's clock from 0)."""
 
     @abstractmethod
     async def next_target(self, timeout: float) -> SensorCommand | None: ...
@@ -68,13 +74,13 @@ class LinkContract(ABC):
         await link.close()
         await link.close()  # idempotent
 
-    async def _heard(self, link: RobotLink, robot: RobotSide) -> RobotFeedback:
-        """Feed like a robot (every 10 ms) until the link returns feedback."""
+    async def _heard(self, link: RobotLink, robot: RobotSide) -> RobotState:
+        """Feed like a robot (every 10 ms) until the link returns a state."""
         for _ in range(500):
             robot.send_feedback(JOINTS, FORCE)
-            feedback = await link.next_feedback(0.01)
-            if feedback is not None:
-                return feedback
+            state = await link.next_state(0.01)
+            if state is not None:
+                return state
         raise AssertionError("no feedback through the link within 5 s")
 
     async def _target(self, link: RobotLink, robot: RobotSide, send: Any) -> SensorCommand:
@@ -89,30 +95,43 @@ class LinkContract(ABC):
         self, pair: tuple[RobotLink, RobotSide]
     ) -> None:
         link, _robot = pair
-        assert await link.next_feedback(0.2) is None
-        assert link.send_joint_target(JOINTS, None) is False
+        assert await link.next_state(0.2) is None
+        assert link.send(_target(JOINTS, None)) is False
 
-    async def test_feedback_in_with_force(self, pair: tuple[RobotLink, RobotSide]) -> None:
+    async def test_state_in_with_force(self, pair: tuple[RobotLink, RobotSide]) -> None:
         link, robot = pair
-        feedback = await self._heard(link, robot)
-        np.testing.assert_allclose(feedback.joints, JOINTS, atol=1e-9)
-        assert feedback.measured_force is not None
-        np.testing.assert_allclose(feedback.measured_force, FORCE, atol=1e-6)
-        assert feedback.tcp_position is not None
-        np.testing.assert_allclose(feedback.tcp_position, TCP, atol=1e-9)
+        state = await self._heard(link, robot)
+        np.testing.assert_allclose(state.joints, JOINTS, atol=1e-9)
+        assert state.wrench is not None
+        np.testing.assert_allclose(state.wrench, FORCE, atol=1e-6)
+        assert state.epoch == 1 and state.motors_on
+        assert [e.kind for e in link.take_events()][:1] == ["session_started"]
 
     async def test_targets_out_once_heard(self, pair: tuple[RobotLink, RobotSide]) -> None:
         link, robot = pair
         await self._heard(link, robot)
         speeds = np.full(6, 0.05)
-        target = await self._target(link, robot, lambda: link.send_joint_target(JOINTS, speeds))
+        target = await self._target(link, robot, lambda: link.send(_target(JOINTS, speeds)))
         assert target.joints is not None and target.joint_speeds is not None
         np.testing.assert_allclose(target.joints, JOINTS, atol=1e-9)
         np.testing.assert_allclose(target.joint_speeds, speeds, atol=1e-9)
-        pose = await self._target(link, robot, lambda: link.send_pose_target(TCP, QUAT, None))
-        assert pose.position is not None and pose.quaternion is not None
-        np.testing.assert_allclose(pose.position, TCP, atol=1e-9)
-        np.testing.assert_allclose(np.abs(pose.quaternion), np.abs(QUAT), atol=1e-9)
+
+    async def test_a_restarted_robot_is_a_new_epoch(
+        self, pair: tuple[RobotLink, RobotSide]
+    ) -> None:
+        link, robot = pair
+        for _ in range(5):  # a session some cycles long, then the restart (seqno from 0)
+            first = await self._heard(link, robot)
+        link.take_events()
+        robot.restart()
+        state = await self._heard(link, robot)
+        for _ in range(20):  # states sent before the restart may still be in flight
+            if state.epoch != first.epoch:
+                break
+            state = await self._heard(link, robot)
+        assert state.epoch == first.epoch + 1
+        assert state.t > first.t  # robot time stays continuous across sessions
+        assert "session_started" in [e.kind for e in link.take_events()]
 
     async def test_newest_feedback_wins_and_is_returned_once(
         self, pair: tuple[RobotLink, RobotSide]
@@ -122,10 +141,10 @@ class LinkContract(ABC):
         for _ in range(3):
             robot.send_feedback(JOINTS + 0.01, FORCE)
         await asyncio.sleep(0.3)
-        newest = await link.next_feedback(1.0)
-        assert newest is not None and newest.seqno > first.seqno
+        newest = await link.next_state(1.0)
+        assert newest is not None and newest.t > first.t
         np.testing.assert_allclose(newest.joints, JOINTS + 0.01, atol=1e-9)
-        assert await link.next_feedback(0.2) is None  # nothing newer
+        assert await link.next_state(0.2) is None  # nothing newer
 
     async def test_bad_payloads_counted_not_raised(self, pair: tuple[RobotLink, RobotSide]) -> None:
         link, robot = pair
@@ -133,7 +152,7 @@ class LinkContract(ABC):
         for junk in (b"", b"\xc1\xff", b"\x00" * 40, b"\x93\x01\x02\x03"):
             robot.send_raw(junk)
         await asyncio.sleep(0.3)
-        assert await link.next_feedback(0.2) is None
+        assert await link.next_state(0.2) is None
         assert sum(link.drops().values()) >= 3, link.drops()
         assert (await self._heard(link, robot)).joints is not None  # still works
 
@@ -165,6 +184,10 @@ class EgmRobot(RobotSide):
     def send_raw(self, data: bytes) -> None:
         assert self.endpoint is not None
         self.endpoint.send_feedback(data)
+
+    def restart(self) -> None:
+        self.session.restart()
+        self.loop_time = 0.0
 
     async def next_target(self, timeout: float) -> SensorCommand | None:
         assert self.endpoint is not None
@@ -226,6 +249,9 @@ class ZenohRobot(RobotSide):
     def send_raw(self, data: bytes) -> None:
         self.publisher.put(data)
 
+    def restart(self) -> None:
+        self.seqno = 0
+
     async def next_target(self, timeout: float) -> SensorCommand | None:
         try:
             payload = await asyncio.wait_for(self.targets.get(), timeout)
@@ -235,6 +261,32 @@ class ZenohRobot(RobotSide):
 
     async def close(self) -> None:
         self._stack.close()
+
+
+class TestPoseModeEgmLink:
+    async def test_pose_targets_out(self) -> None:
+        port = _free_udp_port()
+        link = make_link(
+            "egm", LinkSettings("cell1", "rob1", "127.0.0.1", port, command_mode="pose")
+        )
+        robot = EgmRobot(port)
+        await link.open()
+        await robot.open()
+        try:
+            await LinkContract._heard(TestEgmLinkContract(), link, robot)
+            pose = await LinkContract._target(
+                TestEgmLinkContract(), link, robot, lambda: link.send(_target(JOINTS, None))
+            )
+            assert pose.position is not None and pose.quaternion is not None
+            np.testing.assert_allclose(pose.position, TCP, atol=1e-9)
+            np.testing.assert_allclose(np.abs(pose.quaternion), np.abs(QUAT), atol=1e-9)
+        finally:
+            await robot.close()
+            await link.close()
+
+
+def _target(joints: np.ndarray[Any, Any], speeds: np.ndarray[Any, Any] | None) -> ArmTarget:
+    return ArmTarget(joints, speeds, TCP, QUAT, None)
 
 
 class TestZenohLinkContract(LinkContract):

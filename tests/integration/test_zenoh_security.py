@@ -18,6 +18,7 @@ from forceplan.adapters.egm.messages import RobotFeedback
 from forceplan.adapters.zenoh import keys
 from forceplan.adapters.zenoh.config import SessionSettings, open_session
 from forceplan.adapters.zenoh.robot_codec import decode_target, encode_feedback
+from forceplan.service.core.robot import ArmTarget
 from forceplan.service.remote.client import ControlClient, StateWatcher
 from forceplan.service.runtime.links import LinkSettings, make_link
 from tests.integration.zenoh_procs import (
@@ -186,19 +187,21 @@ async def test_robot_link_through_the_secured_router(secured: str, tmp_path: Pat
             for seqno in range(50):
                 intruder.put(encode_feedback(_feedback(seqno)))
                 await asyncio.sleep(0.01)
-            assert await link.next_feedback(0.3) is None, "observer injected robot feedback"
+            assert await link.next_state(0.3) is None, "observer injected robot feedback"
         with open_session(_login(secured, "forceplan-robot")) as robot:
             publisher = robot.declare_publisher(feedback_key)
             robot.declare_subscriber(target_key, lambda s: targets.append(s.payload.to_bytes()))
             feedback = None
             for seqno in range(300):
                 publisher.put(encode_feedback(_feedback(seqno)))
-                feedback = await link.next_feedback(0.02)
+                feedback = await link.next_state(0.02)
                 if feedback is not None:
                     break
             assert feedback is not None, "robot feedback did not pass the router"
             for _ in range(100):
-                assert link.send_joint_target(np.full(6, 0.3), None)
+                assert link.send(
+                    ArmTarget(np.full(6, 0.3), None, np.zeros(3), np.array([1.0, 0, 0, 0]), None)
+                )
                 await asyncio.sleep(0.05)
                 if targets:
                     break
@@ -209,3 +212,7 @@ async def test_robot_link_through_the_secured_router(secured: str, tmp_path: Pat
 
 def _feedback(seqno: int) -> RobotFeedback:
     return RobotFeedback(seqno=seqno, time_ms=None, joints=np.zeros(6))
+
+
+def _joint_target(angle: float) -> ArmTarget:
+    return ArmTarget(np.full(6, angle), None, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), None)

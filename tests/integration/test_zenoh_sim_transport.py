@@ -8,6 +8,7 @@ import select
 import numpy as np
 import pytest
 
+from forceplan.service.core.robot import ArmTarget
 from forceplan.service.runtime.links import LinkSettings, make_link
 from forceplan.sim_robot.arm import ArmFeedback
 from forceplan.sim_robot.config import load_config
@@ -40,14 +41,16 @@ async def test_sim_zenoh_transport_talks_to_the_zenoh_link() -> None:
         feedback = None
         for k in range(500):
             robot.send(0, _arm_feedback(0.1), k * 0.004, 10.0)
-            feedback = await link.next_feedback(0.01)
+            feedback = await link.next_state(0.01)
             if feedback is not None:
                 break
-        assert feedback is not None and feedback.measured_force is not None
-        assert feedback.measured_force[2] == -5.0
+        assert feedback is not None and feedback.wrench is not None
+        assert feedback.wrench[2] == -5.0
         command = None
         for _ in range(100):
-            assert link.send_joint_target(np.full(6, 0.2), None)
+            assert link.send(
+                ArmTarget(np.full(6, 0.2), None, np.zeros(3), np.array([1.0, 0, 0, 0]), None)
+            )
             fds = robot.fileno_list()
             ready: tuple[list[int], list[int], list[int]] = await asyncio.to_thread(
                 select.select, fds, [], [], 0.05
@@ -64,3 +67,7 @@ async def test_sim_zenoh_transport_talks_to_the_zenoh_link() -> None:
         robot.close()
         robot.close()
         await link.close()
+
+
+def _joint_target(angle: float) -> ArmTarget:
+    return ArmTarget(np.full(6, angle), None, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), None)

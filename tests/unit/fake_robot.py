@@ -2,16 +2,16 @@
 
 The arm follows its joint target through a first-order lag; a spring plane gives the contact
 force, which a noiseless sensor reports in the tool0 frame with the tool's weight and a bias.
-Real physics and the real wire are tested against `sim_robot` over UDP elsewhere.
+It speaks the core's `RobotState`/`ArmTarget` directly. Real physics and the real wire are
+tested against `sim_robot` over UDP elsewhere.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
-from forceplan.adapters.egm.messages import MciState, MotorState, RobotFeedback
-from forceplan.service.core.cycle import ArmController, StepOutput
+from forceplan.service.core.cycle import ArmCycle, ArmStep, StepRecord
+from forceplan.service.core.robot import ArmTarget, RobotMode, RobotState
 
 CYCLE_S = 0.004
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -20,25 +20,30 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 class FakeRobot:
     def __init__(
         self,
-        controller: ArmController,
+        controller: ArmCycle,
         q0: np.ndarray,
         *,
         stiffness: float = 1.0e5,
         lag_s: float = 0.03,
         bias: np.ndarray | None = None,
+        force_noise: float = 0.0,
     ) -> None:
         self.controller = controller
         self.q = np.array(q0, dtype=float)
         self.stiffness = stiffness
         self.lag_s = lag_s
         self.bias = np.zeros(6) if bias is None else bias
+        self.force_noise = force_noise
+        self._rng = np.random.default_rng(7)
         surface = controller.config.cell.surface
         assert surface is not None
         self.point = np.array(surface.point)
         self.normal = np.array(surface.normal)
         self.tool = controller.config.cell.tool
-        self.cycle = 0
-        self.motor_state = MotorState.ON
+        self.t = 0.0
+        self.epoch = 1
+        self.motors_on = True
+        self.mode = RobotMode.RUNNING
         self.force_valid = True
         self.surface_present = True
 
@@ -50,7 +55,7 @@ class FakeRobot:
             return np.zeros(3)
         return self.stiffness * depth * self.normal
 
-    def feedback(self) -> RobotFeedback:
+    def state(self) -> RobotState:
         tool0 = self.controller.kinematics.tool0_pose(self.q)
         R = np.asarray(tool0.rotation)
         weight = R.T @ (self.tool.mass * GRAVITY)
@@ -58,28 +63,26 @@ class FakeRobot:
         contact = R.T @ self.contact_force_world()
         tcp = np.array(self.tool.tcp_xyz)
         wrench = np.concatenate((weight + contact, np.cross(com, weight) + np.cross(tcp, contact)))
+        wrench[:3] += self._rng.normal(0.0, self.force_noise, 3) if self.force_noise else 0.0
         measured = wrench + self.bias if self.force_valid else np.full(6, np.nan)
-        tcp_pose = self.controller.kinematics.tcp_pose(self.q)
-        quat = pin.Quaternion(tcp_pose.rotation)
-        return RobotFeedback(
-            seqno=self.cycle,
-            time_ms=self.cycle * 4,
+        return RobotState(
+            t=self.t,
+            epoch=self.epoch,
             joints=self.q.copy(),
-            tcp_position=np.asarray(tcp_pose.translation).copy(),
-            tcp_quaternion=np.array([quat.w, quat.x, quat.y, quat.z]),
-            motor_state=self.motor_state,
-            mci_state=MciState.RUNNING,
-            measured_force=measured,
+            wrench=measured,
+            motors_on=self.motors_on,
+            mode=self.mode,
         )
 
-    def apply(self, out: StepOutput) -> None:
-        self.q = self.q + (out.joints - self.q) * (CYCLE_S / self.lag_s)
-        self.cycle += 1
+    def apply(self, target: ArmTarget) -> None:
+        if self.motors_on:
+            self.q = self.q + (target.joints - self.q) * (CYCLE_S / self.lag_s)
+        self.t += CYCLE_S
 
-    def run(self, seconds: float) -> list[StepOutput]:
-        outputs = []
-        for _ in range(round(seconds / CYCLE_S)):
-            out = self.controller.step(self.feedback())
-            self.apply(out)
-            outputs.append(out)
-        return outputs
+    def step(self) -> ArmStep:
+        step = self.controller.step(self.state())
+        self.apply(step.target)
+        return step
+
+    def run(self, seconds: float) -> list[StepRecord]:
+        return [self.step().record for _ in range(round(seconds / CYCLE_S))]

@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from forceplan.adapters.egm.messages import MotorState
 from forceplan.service.config import ExperimentConfig, load_experiment
-from forceplan.service.core.cycle import ArmController
+from forceplan.service.core.cycle import ArmCycle
+from forceplan.service.core.robot import RobotMode
 from forceplan.service.core.supervisor import State
 
 from .fake_robot import FakeRobot
@@ -26,10 +26,11 @@ def _config(duration: float = 8.0) -> ExperimentConfig:
 
 
 def _robot(config: ExperimentConfig, **kwargs: object) -> FakeRobot:
-    controller = ArmController(config, "rob1")
-    start = controller.path(0.0).position + controller.normal * 0.03
+    controller = ArmCycle(config, "rob1")
+    task = controller.task
+    start = task.start_point + task.normal * 0.03
     seed = np.radians([-11.6, 21.2, 31.6, 50.9, 60.4, 132.9])
-    solution = controller.kinematics.ik(pin.SE3(controller.R_task, start), seed)
+    solution = controller.kinematics.ik(pin.SE3(task.R_task, start), seed)
     assert solution.ok
     return FakeRobot(controller, solution.q, **kwargs)  # type: ignore[arg-type]
 
@@ -70,9 +71,7 @@ def test_force_law_holds_the_outer_rate() -> None:
     outer = [o.outer for o in outputs]
     assert sum(outer) == len(outer) // 10  # 25 Hz of 250 Hz
     changes = [
-        i
-        for i in range(1, len(outputs))
-        if not np.array_equal(outputs[i].joints, outputs[i - 1].joints)
+        i for i in range(1, len(outputs)) if not np.array_equal(outputs[i].q_d, outputs[i - 1].q_d)
     ]
     assert all(outputs[i].outer for i in changes)  # the target is held between outer steps
 
@@ -81,7 +80,7 @@ def test_force_above_the_limit_retracts_then_faults() -> None:
     robot = _robot(_config(duration=20.0))
     robot.run(12.0)
     assert robot.controller.supervisor.state is State.TRACK
-    robot.controller.forces.override = 80.0  # beyond max_force = 40 N
+    robot.controller.task.forces.override = 80.0  # beyond max_force = 40 N
     robot.run(6.0)
     transitions = _states(robot)
     assert (State.TRACK, State.RETRACT) in transitions
@@ -108,15 +107,29 @@ def test_no_surface_means_fault_after_the_allowed_travel() -> None:
     assert "no contact" in (robot.controller.supervisor.fault_reason or "")
 
 
-def test_motors_off_faults_without_moving_the_target() -> None:
+def test_motors_off_faults_and_holds_the_measured_pose() -> None:
     robot = _robot(_config(duration=20.0))
     robot.run(12.0)
-    robot.motor_state = MotorState.OFF
-    before = robot.controller.step(robot.feedback()).joints
+    robot.motors_on = False
     outputs = robot.run(1.0)
     assert robot.controller.supervisor.state is State.FAULT
-    assert all(np.allclose(o.joints, outputs[0].joints) for o in outputs)
-    assert np.linalg.norm(outputs[0].joints - before) < 1e-3
+    assert "motors off" in (robot.controller.supervisor.fault_reason or "")
+    # No motion until an operator reset: the target is the pose the robot stopped at.
+    assert all(np.array_equal(o.q_d, outputs[0].q_d) for o in outputs)
+    assert np.allclose(outputs[0].q_d, robot.q)
+    robot.motors_on = True
+    later = robot.run(1.0)
+    assert all(np.array_equal(o.q_d, outputs[0].q_d) for o in later)
+
+
+def test_mci_error_faults_without_a_retract() -> None:
+    robot = _robot(_config(duration=20.0))
+    robot.run(12.0)
+    robot.mode = RobotMode.ERROR
+    robot.run(0.1)
+    assert _state(robot) is State.FAULT
+    assert "MCI" in (robot.controller.supervisor.fault_reason or "")
+    assert (State.TRACK, State.FAULT) in _states(robot)
 
 
 def test_pause_freezes_the_task_clock() -> None:
@@ -124,35 +137,70 @@ def test_pause_freezes_the_task_clock() -> None:
     robot.run(12.0)
     controller = robot.controller
     before = controller.task_time
-    controller.set_paused(True)
+    controller.task.paused = True
     robot.run(2.0)
     assert controller.task_time == pytest.approx(before, abs=0.05)
-    controller.set_paused(False)
+    controller.task.paused = False
     robot.run(1.0)
     assert controller.task_time == pytest.approx(before + 1.0, abs=0.1)
 
 
-def test_a_new_robot_session_mid_task_faults_and_time_stays_continuous() -> None:
+def test_a_new_robot_session_mid_task_retracts_from_where_the_robot_is() -> None:
     robot = _robot(_config(duration=20.0))
     robot.run(12.0)
     assert robot.controller.supervisor.state is State.TRACK
-    before = robot.controller.last_t
-    robot.cycle = 0  # the robot's header time starts again at 0
-    outputs = robot.run(0.1)
-    assert outputs[0].t == pytest.approx(before + 0.004)
+    robot.epoch = 2  # the robot restarted its session
+    first = robot.step().record
+    assert np.allclose(first.q_d, first.q, atol=1e-6)  # a hold at its own measured pose
+    assert _state(robot) is State.RETRACT
+    assert "new session" in (robot.controller.supervisor.fault_reason or "")
+    outputs = robot.run(3.0)
     assert all(b.t > a.t for a, b in itertools.pairwise(outputs))
     assert _state(robot) is State.FAULT
-    assert "new EGM session" in (robot.controller.supervisor.fault_reason or "")
-    assert robot.controller.counters["robot_session_restarts"] == 1
+    assert np.linalg.norm(robot.contact_force_world()) == 0.0
+    assert robot.controller.counters["robot_sessions"] == 1
+
+
+def test_feedback_lost_in_contact_retracts_first_when_it_returns() -> None:
+    robot = _robot(_config(duration=20.0))
+    robot.run(12.0)
+    pressing = robot.contact_force_world()
+    assert np.linalg.norm(pressing) > 3.0
+    robot.controller.feedback_lost()  # the daemon's watchdog
+    assert _state(robot) is State.FAULT
+    robot.t += 2.0  # the robot was frozen; it comes back where it was
+    back = robot.step().record
+    assert back.state is State.RETRACT
+    robot.run(0.5)
+    assert np.linalg.norm(robot.contact_force_world()) < 0.5  # below the contact threshold
+    robot.run(2.0)
+    assert _state(robot) is State.FAULT
+    assert "feedback lost" in (robot.controller.supervisor.fault_reason or "")
+
+
+def test_a_noisy_force_signal_faults_before_the_descent() -> None:
+    robot = _robot(_config(), force_noise=20.0)
+    robot.run(10.0)
+    assert _state(robot) is State.FAULT
+    assert "too noisy" in (robot.controller.supervisor.fault_reason or "")
+    assert np.linalg.norm(robot.contact_force_world()) == 0.0
+
+
+def test_contact_claimed_far_from_the_nominal_surface_faults() -> None:
+    robot = _robot(_config())
+    robot.point = robot.point + robot.normal * 0.015  # the real surface is 15 mm higher
+    robot.run(20.0)
+    assert _state(robot) is State.FAULT
+    assert "above the nominal surface" in (robot.controller.supervisor.fault_reason or "")
+    assert np.linalg.norm(robot.contact_force_world()) == 0.0
 
 
 def test_force_limit_is_checked_on_every_robot_cycle() -> None:
     robot = _robot(_config(duration=30.0))
     robot.run(12.0)
-    robot.controller.forces.override = 80.0
+    robot.controller.task.forces.override = 80.0
     for _ in range(5000):
-        out = robot.controller.step(robot.feedback())
-        robot.apply(out)
+        out = robot.step().record
         if out.f[2] > 40.0:  # the first cycle above the limit...
             assert out.state is State.RETRACT  # ...is the cycle that retracts
             break

@@ -10,23 +10,24 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from forceplan.adapters.egm.messages import RobotFeedback
 from forceplan.service.analysis.telemetry import read_recording
 from forceplan.service.config import ExperimentConfig
+from forceplan.service.core.robot import ArmTarget, LinkEvent, RobotState
 from forceplan.service.core.supervisor import State
 from forceplan.service.remote.control_api import CommandRejected
 from forceplan.service.runtime.daemon import Daemon, DaemonOptions
-from forceplan.service.runtime.links import FloatArray, register_link
+from forceplan.service.runtime.links import register_link
 
-from .fake_robot import CYCLE_S, FakeRobot
+from .fake_robot import FakeRobot
 from .test_cycle import CONFIG, _config, _robot
 
 
 class MemoryLink:
     """A link whose far end is a FakeRobot: each target moves it one robot cycle."""
 
-    def __init__(self, robot: FakeRobot) -> None:
+    def __init__(self, robot: FakeRobot, mode: str) -> None:
         self.robot = robot
+        self.mode = mode
         self.joint_targets = 0
         self.pose_targets = 0
         self._pending = True
@@ -41,29 +42,25 @@ class MemoryLink:
     async def close(self) -> None:
         pass
 
-    async def next_feedback(self, timeout: float | None) -> RobotFeedback | None:
+    async def next_state(self, timeout: float | None) -> RobotState | None:
         await asyncio.sleep(0)
-        return self.robot.feedback()
+        return self.robot.state()
 
-    def _advance(self, joints: FloatArray) -> bool:
-        robot = self.robot
-        robot.q = robot.q + (joints - robot.q) * (CYCLE_S / robot.lag_s)
-        robot.cycle += 1
+    def send(self, target: ArmTarget) -> bool:
+        if self.mode == "pose":  # what a pose-mode robot does: its own IK on the pose half
+            self.pose_targets += 1
+            w, x, y, z = target.quaternion
+            pose = pin.SE3(pin.Quaternion(w, x, y, z).matrix(), np.asarray(target.position))
+            solution = self.robot.controller.kinematics.ik(pose, self.robot.q)
+            assert solution.ok, solution.reason
+            target = ArmTarget(solution.q, None, target.position, target.quaternion, None)
+        else:
+            self.joint_targets += 1
+        self.robot.apply(target)
         return True
 
-    def send_joint_target(self, joints: FloatArray, joint_speeds: FloatArray | None) -> bool:
-        self.joint_targets += 1
-        return self._advance(joints)
-
-    def send_pose_target(
-        self, position: FloatArray, quaternion: FloatArray, cartesian_speeds: FloatArray | None
-    ) -> bool:
-        self.pose_targets += 1
-        w, x, y, z = quaternion
-        target = pin.SE3(pin.Quaternion(w, x, y, z).matrix(), np.asarray(position))
-        solution = self.robot.controller.kinematics.ik(target, self.robot.q)
-        assert solution.ok, solution.reason
-        return self._advance(solution.q)
+    def take_events(self) -> list[LinkEvent]:
+        return []
 
     def drops(self) -> dict[str, int]:
         return {}
@@ -76,7 +73,7 @@ def _daemon(
     config: ExperimentConfig, tmp_path: Path, **options: object
 ) -> tuple[Daemon, MemoryLink]:
     robot = _robot(config)
-    link = MemoryLink(robot)
+    link = MemoryLink(robot, config.controller.command_mode)
     register_link("memory", lambda _settings: link)
     opts = DaemonOptions(out_dir=tmp_path, transport="memory", **options)  # type: ignore[arg-type]
     return Daemon(config, opts), link
@@ -107,43 +104,66 @@ def test_pose_mode_streams_pose_targets(tmp_path: Path) -> None:
     )
     assert asyncio.run(daemon.run()) == 0
     assert link.pose_targets > 0 and link.joint_targets == 0
-    assert daemon.controllers["rob1"].supervisor.state is State.DONE
+    assert daemon.cell.arms["rob1"].state is State.DONE
 
 
 def test_outer_rate_from_the_command_line_is_validated(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="must divide"):
         _daemon(_config(), tmp_path, outer_rate_hz=30.0)
     daemon, _ = _daemon(_config(), tmp_path, outer_rate_hz=250.0)
-    assert daemon.controllers["rob1"].divider == 1
+    assert daemon.cell.arms["rob1"].divider == 1
 
 
 def test_refused_commands_name_the_reason_and_change_nothing(tmp_path: Path) -> None:
     daemon, _ = _daemon(_config(), tmp_path)
-    controller = daemon.controllers["rob1"]
-    for newtons, reason in ((100.0, "above the 40 N limit"), (math.nan, "finite"), (-1.0, ">= 0")):
-        with pytest.raises(CommandRejected, match=reason):
-            daemon.set_force(newtons)
-    assert controller.forces.override is None
+    control = daemon.control
+    arm = daemon.cell.arms["rob1"]
+    # The exp1 limit is 40 N with a 5 N margin; the contact threshold is 0.5 N.
+    for newtons in (100.0, 40.0, 35.1, math.nan, math.inf, -1.0, -0.0, 1e-300, 0.5):
+        with pytest.raises(CommandRejected, match="force setpoint"):
+            control.set_force(newtons)
+    assert arm.task.forces.override is None
     with pytest.raises(CommandRejected, match="not paused"):
-        daemon.resume()
+        control.resume()
     with pytest.raises(CommandRejected, match="nothing to pause"):
-        daemon.pause()
+        control.pause()
     broken = CONFIG.read_text().replace("radius = 0.040", "radius = -1.0")
     with pytest.raises(CommandRejected, match="radius"):
-        daemon.load_task(broken)
+        control.load_task(broken)
     assert daemon.config.task.trajectory[0].radius == 0.04  # type: ignore[union-attr]
-    controller.supervisor.go(State.FAULT, "test fault", 0.0)
+    arm.supervisor.go(State.FAULT, "test fault", 0.0)
     with pytest.raises(CommandRejected, match="faulted"):
-        daemon.start_task()
-    daemon.stop()  # acknowledges the fault
-    assert controller.supervisor.state is State.DONE
-    daemon.start_task()
-    daemon.set_force(12.0)
-    assert controller.forces.override == 12.0
+        control.start_task()
+    control.stop()  # acknowledges the fault
+    assert arm.state is State.DONE
+    control.start_task()
+    control.set_force(35.0)
+    assert arm.task.forces.override == 35.0
+
+
+def test_a_loaded_task_cannot_lift_the_limits_and_never_starts_by_itself(tmp_path: Path) -> None:
+    daemon, _ = _daemon(_config(), tmp_path)
+    control = daemon.control
+    text = CONFIG.read_text()
+    lifted = text.replace("max_force = 40.0", "max_force = 10000.0")
+    with pytest.raises(CommandRejected, match=r"\[safety\] is the daemon's own"):
+        control.load_task(lifted)
+    hard = text.replace("rise = 9.0", "rise = 199.0")  # F_d up to 200 N
+    with pytest.raises(CommandRejected, match=r"task\.force"):
+        control.load_task(hard)
+    other_cell = text.replace('name = "cell1"', 'name = "cell9"')
+    with pytest.raises(CommandRejected, match=r"\[cell\]"):
+        control.load_task(other_cell)
+    assert daemon.config.safety.max_force == 40.0
+    faster = text.replace("duration = 60.0", "duration = 30.0")
+    control.load_task(faster)
+    assert daemon.config.task.duration == 30.0
+    assert daemon.config.task.autostart is False  # loaded tasks wait for `start`
+    assert daemon.config.safety.max_force == 40.0
 
 
 def test_tare_is_refused_in_contact(tmp_path: Path) -> None:
     daemon, _ = _daemon(_config(), tmp_path)
-    daemon.controllers["rob1"].supervisor.go(State.TRACK, "test", 0.0)
+    daemon.cell.arms["rob1"].supervisor.go(State.TRACK, "test", 0.0)
     with pytest.raises(CommandRejected, match="contact"):
-        daemon.tare()
+        daemon.control.tare()

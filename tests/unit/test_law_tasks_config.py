@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -91,14 +92,30 @@ def test_force_profiles_and_stages() -> None:
     assert forces(10.0)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.0)))
     text = CONFIG.read_text().replace(
         "[task.approach]",
-        '[[task.force]]\nkind = "ramp"\nstart = 20.0\ninitial = -4.0\nslope = -0.4\n\n'
+        '[[task.force]]\nkind = "ramp"\nstart = 20.0\ninitial = 4.0\nslope = 0.4\n\n'
         "[task.approach]",
     )
     staged = ForceSchedule(parse_experiment(text).task.force)
     assert staged(19.9)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.99)))
-    assert staged(30.0) == pytest.approx((-8.0, -0.4))
+    assert staged(30.0) == pytest.approx((8.0, 0.4))
     staged.override = 12.0
     assert staged(30.0) == (12.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "why"),
+    [
+        ("initial = 1.0\nrise = 9.0", "initial = -1.0\nrise = -9.0", "F_d(60.00 s) = -9.98 N"),
+        ("initial = 1.0\nrise = 9.0", "initial = 0.2\nrise = 9.0", "F_d(0.00 s) = 0.20 N"),
+        ("rise = 9.0", "rise = 34.5", "F_d(60.00 s) = 35.41 N"),  # above 40 N less 5 N margin
+        ("max_force = 40.0", "max_force = 5.0", "leaves no setpoint"),
+    ],
+)
+def test_a_task_whose_force_cannot_push_safely_is_refused(old: str, new: str, why: str) -> None:
+    text = CONFIG.read_text().replace(old, new)
+    assert text != CONFIG.read_text()
+    with pytest.raises(ConfigError, match=re.escape(why)):
+        parse_experiment(text, CONFIG)
 
 
 def test_line_and_hold_stages_continue_from_each_other() -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from types import SimpleNamespace
 from typing import Any, cast
 
 import msgpack
@@ -166,11 +165,13 @@ def test_state_publisher_decimates_and_numbers_what_it_sends() -> None:
 def test_snapshot_from_a_step_output() -> None:
     import numpy as np
 
+    from forceplan.service.core.cycle import StepRecord
     from forceplan.service.core.supervisor import State
     from forceplan.service.remote.remote import snapshot_from_step
 
-    step = SimpleNamespace(
-        t=1.5, state=State.TRACK, outer=True, x=np.array([1.0, 2.0, 3.0]),
+    step = StepRecord(
+        t=1.5, state=State.TRACK, outer=True, q=np.zeros(6), q_d=np.zeros(6),
+        x=np.array([1.0, 2.0, 3.0]), x_0=np.array([1.0, 2.0, 3.0]),
         x_d=np.array([1.0, 2.0, 3.001]), f=np.array([0.0, 0.0, 9.5]),
         f_d=np.array([0.0, 0.0, 10.0]), e_f=np.array([0.0, 0.0, 0.5]), x_f=np.zeros(3),
     )  # fmt: skip

@@ -1,0 +1,299 @@
+"""Decide: the phases of a task on a surface, one object each, and the task they share.
+
+A phase turns the arm's state into a `Reference` at the outer rate (`outer`) and may watch
+every robot cycle for an event (`every_cycle`, e.g. the moment of contact). It changes phase
+with `task.enter(...)`, which also moves the supervisor's state, so every transition is
+logged and recorded with its reason. The approach is three phases (transfer, settle, descend)
+that all report `State.APPROACH`.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import ClassVar
+
+import numpy as np
+import pinocchio as pin
+
+from forceplan.service.config import ExperimentConfig
+from forceplan.service.core.actuation import ArmActuator, Reference
+from forceplan.service.core.law import ForceLaw
+from forceplan.service.core.robot import FloatArray
+from forceplan.service.core.sensing import ArmSensing, ArmState
+from forceplan.service.core.supervisor import IN_CONTACT, State, Supervisor
+from forceplan.service.core.tasks import ForceSchedule, Path
+
+log = logging.getLogger("forceplan.phases")
+
+TARE_SETTLE_S = 0.3  # s at rest at the pre-contact point before taring
+TRANSFER_TURN_SPEED = 0.3  # rad/s of tool rotation while moving to the pre-contact point
+ZERO3 = np.zeros(3)
+
+
+def task_frame(normal: FloatArray, axis_1: FloatArray | None = None) -> FloatArray:
+    """Columns (t1, t2, z) with z = −n into the surface and t1 the projection of `axis_1`."""
+    z = -np.asarray(normal, dtype=float)
+    hint = np.array([1.0, 0.0, 0.0]) if axis_1 is None else np.asarray(axis_1, dtype=float)
+    x = hint - float(hint @ z) * z
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([0.0, 1.0, 0.0]) - z[1] * z
+    x /= np.linalg.norm(x)
+    return np.column_stack((x, np.cross(z, x), z))
+
+
+class Phase:
+    state: ClassVar[State]
+    holds: ClassVar[bool] = False  # True: no reference, the actuator keeps its target
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
+        return None
+
+    def every_cycle(self, task: SurfaceTask, s: ArmState) -> bool:
+        """Checked on every robot cycle; True when the reference changed (solve IK now)."""
+        return False
+
+
+class Holding(Phase):
+    """Idle, done or faulted: the robot holds the target the actuator latched."""
+
+    holds = True
+
+    def __init__(self, state: State) -> None:
+        self.state = state  # type: ignore[misc]  # one class for the three resting states
+
+
+class Transfer(Phase):
+    """A quintic move to `clearance` above the task's start, turning the tool z along −n."""
+
+    state = State.APPROACH
+
+    def __init__(self, task: SurfaceTask, s: ArmState) -> None:
+        approach = task.config.task.approach
+        self.t0 = s.t
+        self.origin = task.actuator.x_d.copy()
+        self.R_from = task.actuator.R_d.copy()
+        self.pre_contact = task.start_point + task.normal * approach.clearance
+        # Tool x kept as near its current x as possible, so the approach turns the tool least.
+        self.turn = pin.log3(self.R_from.T @ task_frame(task.normal, self.R_from[:, 0]))
+        distance = float(np.linalg.norm(self.pre_contact - self.origin))
+        turn = float(np.linalg.norm(self.turn))
+        self.duration = max(distance / approach.transfer_speed, turn / TRANSFER_TURN_SPEED, 0.5)
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference:
+        u = min((s.t - self.t0) / self.duration, 1.0)
+        smooth = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+        x_d = self.origin + smooth * (self.pre_contact - self.origin)
+        R_d = self.R_from @ pin.exp3(smooth * self.turn)
+        if u >= 1.0:
+            task.enter(Settle(s.t, self.pre_contact, R_d), "at the pre-contact point", s.t)
+        return Reference(x_d, x_d, R_d, ZERO3, ZERO3)
+
+
+class Settle(Phase):
+    """At rest above the start: check the force signal is quiet, then tare and descend."""
+
+    state = State.APPROACH
+
+    def __init__(self, t: float, pre_contact: FloatArray, R_d: FloatArray) -> None:
+        self.until = t + TARE_SETTLE_S
+        self.pre_contact = pre_contact
+        self.R_d = R_d
+        self.forces: list[float] = []
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference:
+        self.forces.append(s.normal_force)
+        if s.t >= self.until:
+            noise = float(np.std(self.forces))
+            limit = task.config.safety.max_force_noise
+            if noise > limit:
+                task.fault(f"force signal too noisy at rest ({noise:.2f} N std > {limit:g})", s)
+            else:
+                task.sensing.request_tare()
+                task.enter(Descend(s.t, self.pre_contact, self.R_d), "tared; descending", s.t)
+        return Reference(self.pre_contact, self.pre_contact, self.R_d, ZERO3, ZERO3)
+
+
+class Descend(Phase):
+    """Slowly along −n until the force says contact, consistently and near the surface."""
+
+    state = State.APPROACH
+
+    def __init__(self, t: float, pre_contact: FloatArray, R_d: FloatArray) -> None:
+        self.t0 = t
+        self.pre_contact = pre_contact
+        self.R_d = R_d
+        self.above = 0  # consecutive robot cycles above the contact threshold
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
+        approach = task.config.task.approach
+        travel = approach.approach_speed * (s.t - self.t0)
+        if travel > approach.clearance + approach.max_travel:
+            task.fault(f"no contact after {travel * 1000:.0f} mm of descent", s)
+            return None
+        x_d = self.pre_contact - task.normal * travel
+        return Reference(x_d, x_d, self.R_d, -task.normal * approach.approach_speed, ZERO3)
+
+    def every_cycle(self, task: SurfaceTask, s: ArmState) -> bool:
+        approach = task.config.task.approach
+        self.above = self.above + 1 if s.normal_force > approach.contact_force else 0
+        if self.above < approach.contact_cycles:
+            return False
+        height = float((s.x - task.start_point) @ task.normal)
+        if abs(height) > approach.contact_tolerance:
+            where = "above" if height > 0 else "below"
+            task.fault(
+                f"contact claimed {abs(height) * 1000:.1f} mm {where} the nominal surface "
+                f"(tolerance {approach.contact_tolerance * 1000:g} mm): force signal implausible",
+                s,
+            )
+            return True
+        # The robot lags its reference, which is already deeper than the tool: restart the
+        # reference at the measured TCP and the law from there (bumpless).
+        task.actuator.hold(s)
+        task.actuator.R_d = self.R_d
+        task.law.reset(np.array([0.0, 0.0, -height]))
+        task.enter(Contact(s.t), f"contact detected at {s.normal_force:.2f} N", s.t)
+        return True
+
+
+class Contact(Phase):
+    """In contact: the law runs at F_d(0) for `settle_time`, then the task clock starts."""
+
+    state = State.CONTACT
+
+    def __init__(self, t: float) -> None:
+        self.t0 = t
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
+        if s.t - self.t0 >= task.config.task.approach.settle_time:
+            track = Track(s.t)
+            task.enter(track, "contact settled: task clock starts", s.t)
+            return track.outer(task, s, dt)
+        return task.force_motion(0.0, s, dt, feedforward=False)
+
+
+class Track(Phase):
+    """The task: x_0(τ) from the path, F_d(τ) from the force schedule, τ stopped while paused."""
+
+    state = State.TRACK
+
+    def __init__(self, t: float) -> None:
+        self.t0 = t
+        self.paused_total = 0.0
+        self.paused_at: float | None = None
+
+    def time(self, t: float) -> float:
+        paused = self.paused_total + (t - self.paused_at if self.paused_at is not None else 0.0)
+        return t - self.t0 - paused
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
+        if task.paused and self.paused_at is None:
+            self.paused_at = s.t
+        elif not task.paused and self.paused_at is not None:
+            self.paused_total += s.t - self.paused_at
+            self.paused_at = None
+        tau = self.time(s.t)
+        if tau >= task.config.task.duration:
+            task.retract(s, State.DONE, "task finished")
+            return None
+        return task.force_motion(tau, s, dt, feedforward=not task.paused)
+
+
+class Retract(Phase):
+    """Along the normal, away from the surface, from the measured TCP; then `then`."""
+
+    state = State.RETRACT
+
+    def __init__(self, task: SurfaceTask, s: ArmState, then: State) -> None:
+        retract = task.config.task.retract
+        self.t0 = s.t
+        self.origin = s.x.copy()
+        self.R_d = task.actuator.R_d.copy()
+        self.duration = retract.distance / retract.speed
+        self.then = then
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference:
+        retract = task.config.task.retract
+        u = min((s.t - self.t0) / self.duration, 1.0)
+        x_d = self.origin + task.normal * (retract.distance * u)
+        velocity = ZERO3 if u >= 1.0 else task.normal * retract.speed
+        if u >= 1.0:
+            reason = task.supervisor.fault_reason or "retracted"
+            task.enter(Holding(self.then), reason, s.t)
+            task.law.reset()
+        return Reference(x_d, x_d, self.R_d, velocity, ZERO3)
+
+
+class SurfaceTask:
+    """One arm's task on a surface: the phases' shared state and the fault policy."""
+
+    def __init__(
+        self,
+        name: str,
+        config: ExperimentConfig,
+        law: ForceLaw,
+        sensing: ArmSensing,
+        actuator: ArmActuator,
+        supervisor: Supervisor,
+    ) -> None:
+        assert config.cell.surface is not None  # ExperimentConfig requires it
+        self.name = name
+        self.config = config
+        self.law = law
+        self.sensing = sensing
+        self.actuator = actuator
+        self.supervisor = supervisor
+        self.normal = np.array(config.cell.surface.normal, dtype=float)
+        self.R_task = task_frame(self.normal)
+        sensing.R_task = self.R_task
+        # Relative primitives (hold, line, sinusoid) start at the surface's point; a circle
+        # carries its own centre.
+        origin = np.array(config.cell.surface.point, dtype=float)
+        self.path = Path(config.task.trajectory, origin, self.normal)
+        self.forces = ForceSchedule(config.task.force)
+        self.start_point = self.path(0.0).position
+        self.phase: Phase = Holding(State.IDLE)
+        self.paused = False
+
+    def enter(self, phase: Phase, reason: str, t: float) -> None:
+        self.phase = phase
+        self.supervisor.go(phase.state, reason, t)
+
+    def start(self, s: ArmState) -> None:
+        self.law.reset()
+        self.supervisor.clear_fault()
+        self.paused = False
+        self.enter(Transfer(self, s), "start requested: transfer to the pre-contact point", s.t)
+
+    def retract(self, s: ArmState, then: State, reason: str) -> None:
+        self.enter(Retract(self, s, then), reason, s.t)
+
+    def fault(self, reason: str, s: ArmState, *, retract: bool = True) -> None:
+        """The fault table: in contact → retract along the normal, then fault; a retract in
+        progress finishes, then faults; otherwise (or `retract=False`) hold where it is."""
+        sup = self.supervisor
+        if sup.state is State.FAULT:
+            return
+        sup.fault_reason = reason
+        if isinstance(self.phase, Retract) and retract:
+            self.phase.then = State.FAULT  # finish moving off the surface, then fault
+            log.warning("%s: %s (retract continues)", self.name, reason)
+        elif retract and sup.state in IN_CONTACT:
+            self.retract(s, State.FAULT, reason)
+        else:
+            self.actuator.hold(s)
+            self.enter(Holding(State.FAULT), reason, s.t)
+
+    def force_motion(self, tau: float, s: ArmState, dt: float, *, feedforward: bool) -> Reference:
+        """The paper's eq. 22–24: x_d = x_0(τ) + R_task x_f(e_F)."""
+        sample = self.path(tau)
+        f_n, _ = self.forces(tau)
+        f_d = np.array([0.0, 0.0, f_n])
+        x_f = self.law.update(f_d - s.force, dt) if dt > 0.0 else self.law.correction
+        velocity = sample.velocity if feedforward else ZERO3
+        x_0 = sample.position
+        return Reference(x_0, x_0 + self.R_task @ x_f, self.actuator.R_d, velocity, f_d)
+
+    def task_time(self, t: float) -> float:
+        """τ, the task clock at robot time `t` (0 outside tracking)."""
+        return self.phase.time(t) if isinstance(self.phase, Track) else 0.0

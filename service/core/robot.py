@@ -1,0 +1,76 @@
+"""What the control core knows of a robot, whatever the wire: its state in, its target out.
+
+Every robot link (EGM/UDP, zenoh, an in-memory test link) turns its wire's messages into a
+`RobotState` and takes an `ArmTarget`; the core never sees a wire type. Times are seconds on
+the robot's clock, continuous over the link's life; `epoch` counts the robot's sessions, so a
+restarted robot is a new epoch, not a guess from its clock going backwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+class RobotMode(StrEnum):
+    """The robot controller's own motion state (EGM: the MCI state)."""
+
+    RUNNING = "running"
+    STOPPED = "stopped"
+    ERROR = "error"
+    UNKNOWN = "unknown"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RobotState:
+    """One arm's feedback in SI.
+
+    Attributes:
+        t: robot time, s (continuous across sessions).
+        epoch: robot session number, 1 for the first; a new value means the robot restarted.
+        joints: measured joint angles, (6,), rad, URDF convention.
+        wrench: raw F/T reading in the sensor frame, (6,), N and N·m; None when absent.
+        motors_on: False when the robot reports its motors off (protective stop).
+        mode: the robot's motion state.
+        wrench_age: s between the F/T sample and this state (0 when the robot carries it).
+    """
+
+    t: float
+    epoch: int
+    joints: FloatArray
+    wrench: FloatArray | None
+    motors_on: bool = True
+    mode: RobotMode = RobotMode.RUNNING
+    wrench_age: float = 0.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ArmTarget:
+    """The command for one arm this cycle: joints (rad) and the same target as a TCP pose.
+
+    A link in joint mode sends `joints`/`joint_speeds`, in pose mode `position`/`quaternion`
+    (scalar-first) and `cartesian_speeds` (m/s, rad/s)."""
+
+    joints: FloatArray
+    joint_speeds: FloatArray | None
+    position: FloatArray
+    quaternion: FloatArray
+    cartesian_speeds: FloatArray | None
+
+
+@dataclass(frozen=True, slots=True)
+class LinkEvent:
+    """Something a link saw that is not feedback: a robot session started or was lost, a
+    stranger's datagram, a sequence gap. `kind` is one of the names in `LINK_EVENT_KINDS`."""
+
+    kind: str
+    detail: str
+    at: float  # the link's receive clock, s
+
+
+LINK_EVENT_KINDS = ("session_started", "session_lost", "foreign", "gap")

@@ -1,0 +1,119 @@
+"""Sense: one arm's robot state and F/T reading → an `ArmState` in SI, world and task frames.
+
+The first stage of a cycle. It runs forward kinematics, the wrench processing (tare, tool
+weight, low-pass) and the sensor → task frame transform, and keeps the time of the newest
+valid force sample so that later stages can tell a fresh force from a stale one.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from forceplan.service.core.kinematics import ArmKinematics
+from forceplan.service.core.robot import FloatArray, RobotMode, RobotState
+from forceplan.service.core.wrench import WrenchProcessor
+
+log = logging.getLogger("forceplan.sensing")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ArmState:
+    """One arm this cycle, in SI.
+
+    Attributes:
+        t, epoch: robot time (s) and robot session, from `RobotState`.
+        q: measured joints, rad. x, R: the TCP's position (m) and rotation in the world.
+        R_world_sensor: the F/T sensor frame (tool0) in the world.
+        force: the force the tool applies, N, in the task frame (t1, t2, z); z is the
+            contact normal into the surface, so a positive force[2] presses.
+        force_t: robot time of the newest valid force sample (None: none yet).
+        motors_on, mode: the robot's own state.
+    """
+
+    t: float
+    epoch: int
+    q: FloatArray
+    x: FloatArray
+    R: FloatArray
+    R_world_sensor: FloatArray
+    force: FloatArray
+    force_t: float | None
+    motors_on: bool
+    mode: RobotMode
+
+    @property
+    def normal_force(self) -> float:
+        return float(self.force[2])
+
+    def force_age(self) -> float:
+        return float("inf") if self.force_t is None else self.t - self.force_t
+
+
+class ArmSensing:
+    """Turns `RobotState` into `ArmState`; the task sets `R_task`, an operator asks a tare."""
+
+    def __init__(
+        self,
+        kinematics: ArmKinematics,
+        tcp_in_tool0: FloatArray,
+        R_tool0_tcp: FloatArray,
+        wrench: WrenchProcessor,
+        counters: Counter[str],
+        name: str,
+    ) -> None:
+        self.kinematics = kinematics
+        self.wrench = wrench
+        self.R_task = np.eye(3)
+        self._tcp_in_tool0 = tcp_in_tool0
+        self._R_tool0_tcp = R_tool0_tcp
+        self._counters = counters
+        self._name = name
+        self._force = np.zeros(3)
+        self._force_t: float | None = None
+        self._tare_requested = False
+
+    def request_tare(self) -> None:
+        """Take the next valid sample as the sensor's bias (at rest, out of contact)."""
+        self._tare_requested = True
+
+    def sense(self, robot: RobotState) -> ArmState:
+        q = np.asarray(robot.joints, dtype=float)
+        tool0 = self.kinematics.tool0_pose(q)
+        R_world_sensor = np.asarray(tool0.rotation)
+        x = np.asarray(tool0.act(self._tcp_in_tool0))
+        self._update_force(robot, R_world_sensor)
+        return ArmState(
+            t=robot.t,
+            epoch=robot.epoch,
+            q=q,
+            x=x,
+            R=R_world_sensor @ self._R_tool0_tcp,
+            R_world_sensor=R_world_sensor,
+            force=self._force.copy(),
+            force_t=self._force_t,
+            motors_on=robot.motors_on,
+            mode=robot.mode,
+        )
+
+    def _update_force(self, robot: RobotState, R_world_sensor: FloatArray) -> None:
+        raw = robot.wrench
+        if raw is None or not np.all(np.isfinite(raw)):
+            self._counters["force_missing"] += 1
+            return
+        try:
+            if self._tare_requested:
+                self.wrench.tare(raw, R_world_sensor)
+                self._tare_requested = False
+            wrench = self.wrench.process(raw, R_world_sensor, robot.t)
+        except ValueError as exc:
+            self._counters["force_rejected"] += 1
+            log.warning("%s: force sample rejected: %s", self._name, exc)
+            return
+        reaction_world = R_world_sensor @ wrench[:3]
+        # F_e of the paper is the force the robot applies: minus the reaction it measures.
+        self._force = self.R_task.T @ (-reaction_world)
+        self._force_t = robot.t - robot.wrench_age

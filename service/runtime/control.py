@@ -1,0 +1,143 @@
+"""The daemon's command surface (`ControlApi`): operator commands on a running cell.
+
+Commands are checked by the control core (`CellController`) and change nothing when refused.
+Accepted commands that alter a run (pause, resume, set-force, load-task, start, stop, tare)
+are logged and handed to `on_event` for the recording; refusals are logged, rate-limited.
+Authority stays with the daemon: a loaded task brings its own `[task]` and `[controller]`
+only; the cell and the safety limits are the daemon's own and cannot be changed over the wire.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+from pydantic import ValidationError
+
+from forceplan.adapters.cellfile import CellConfig, ConfigError, FileModel, parse_toml, validate
+from forceplan.service.config import ExperimentConfig, SafetyConfig
+from forceplan.service.core.cycle import CellController, CommandRefused
+from forceplan.service.core.supervisor import State
+
+log = logging.getLogger("forceplan.control")
+
+REFUSAL_LOG_INTERVAL_S = 5.0
+EventSink = Callable[[str, str], None]  # (kind, detail)
+DropsSource = Callable[[str], dict[str, int]]  # arm -> link drop counters
+
+
+class CellControl:
+    """Implements `forceplan.service.remote.control_api.ControlApi` for one cell."""
+
+    def __init__(self, config: ExperimentConfig, on_event: EventSink, drops: DropsSource) -> None:
+        self.config = config
+        self.cell = CellController(config)
+        self.cycles = 0
+        self._on_event = on_event
+        self._drops = drops
+        self._refusals_logged_at: dict[str, float] = {}
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "experiment": self.config.experiment,
+            "cell": self.config.cell.name,
+            "task": self.config.task.name,
+            "cycles": self.cycles,
+            "arms": {
+                name: {
+                    "state": str(arm.state),
+                    "fault": arm.supervisor.fault_reason,
+                    "paused": arm.task.paused,
+                    "normal_force": arm.normal_force,
+                    "task_time": arm.task_time,
+                    "counters": dict(arm.counters),
+                    "drops": self._drops(name),
+                }
+                for name, arm in self.cell.arms.items()
+            },
+        }
+
+    def start_task(self) -> None:
+        self._run("start", self.cell.start)
+
+    def stop(self) -> None:
+        self._run("stop", self.cell.stop)
+
+    def pause(self) -> None:
+        self._run("pause", self.cell.pause)
+
+    def resume(self) -> None:
+        self._run("resume", self.cell.resume)
+
+    def tare(self) -> None:
+        self._run("tare", self.cell.tare)
+
+    def set_force(self, newtons: float) -> None:
+        self._run("set_force", lambda: self.cell.set_force(newtons), f"{newtons:g} N")
+
+    def load_task(self, toml_text: str) -> None:
+        self._run("load_task", lambda: self._load(toml_text), "")
+
+    def _load(self, toml_text: str) -> None:
+        for name, arm in self.cell.arms.items():
+            if arm.state not in (State.IDLE, State.DONE):
+                raise CommandRefused(f"{name} is {arm.state}: load a task when idle")
+        config = self._merged(toml_text)
+        self.cell = CellController(config)  # fresh arms hold where the robot is
+        self.config = config
+
+    def _merged(self, toml_text: str) -> ExperimentConfig:
+        """The daemon's config with the new file's [task] (and [controller], if given)."""
+        source = self.config.source
+        try:
+            data = parse_toml(toml_text, "load_task")
+        except ConfigError as exc:
+            raise CommandRefused(str(exc)) from exc
+        if "task" not in data:
+            raise CommandRefused("the file has no [task]")
+        own = self.config.model_dump(exclude={"source", "text"})
+        for table, model in (("cell", CellConfig), ("safety", SafetyConfig)):
+            if table in data and not _same(model, data[table], getattr(self.config, table)):
+                raise CommandRefused(
+                    f"[{table}] is the daemon's own configuration and cannot be changed over "
+                    f"the wire; remove [{table}] from the task file"
+                )
+        extra = set(data) - {"experiment", "cell", "safety", "task", "controller", "sim"}
+        if extra:
+            raise CommandRefused(f"unknown tables in the task file: {sorted(extra)}")
+        merged = {**own, "task": {**data["task"], "autostart": False}, "text": toml_text}
+        if "controller" in data:
+            merged["controller"] = data["controller"]
+        try:
+            return validate(ExperimentConfig, {**merged, "source": source}, "load_task")
+        except ConfigError as exc:
+            raise CommandRefused(str(exc)) from exc
+
+    def _run(self, name: str, command: Callable[[], None], detail: str = "") -> None:
+        try:
+            command()
+        except CommandRefused as exc:
+            self._refused(name, exc.reason)
+            raise
+        log.info("operator: %s accepted%s", name, f" ({detail})" if detail else "")
+        self._on_event(f"operator:{name}", detail or "accepted")
+
+    def _refused(self, name: str, reason: str) -> None:
+        now = time.monotonic()
+        last = self._refusals_logged_at.get(name)
+        level = logging.WARNING
+        if last is not None and now - last < REFUSAL_LOG_INTERVAL_S:
+            level = logging.DEBUG
+        else:
+            self._refusals_logged_at[name] = now
+        log.log(level, "operator: %s refused: %s", name, reason)
+
+
+def _same(model: type[FileModel], table: Any, current: FileModel) -> bool:
+    """Whether a file's table says the same as the running configuration's."""
+    try:
+        return bool(model.model_validate(table) == current)
+    except ValidationError:
+        return False
