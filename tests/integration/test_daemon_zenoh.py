@@ -57,9 +57,13 @@ def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
     with _daemon_behind_router(tmp_path) as (endpoint, _cell, client, watcher):
         _wait_for_state(client, "track")
 
-        too_much = client.set_force(100.0)
-        assert not too_much["ok"]
-        assert "above the 40 N limit" in too_much["error"]
+        # exp1: max_force 40 N, setpoint margin 5 N, contact threshold 0.5 N.
+        for newtons in (100.0, 79.0, 40.0, 35.5, 0.5, 0.0, -0.0, 1e-300, -3.0):
+            refused = client.set_force(newtons)
+            assert not refused["ok"], newtons
+            assert "40 N limit less its 5 N margin" in refused["error"]
+        accepted = client.set_force(12.0)
+        assert accepted["ok"], accepted
         tare = client.call("tare", {})
         assert not tare["ok"]
         assert "contact" in tare["error"]
