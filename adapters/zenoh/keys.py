@@ -1,5 +1,7 @@
 """The forceplan key space (documented in docs/zenoh.md). Pure functions, no zenoh import.
 
+The command names come from `schemas.COMMAND_TABLE`, the one table of remote commands.
+
 forceplan/<cell>/daemon                 liveliness token while the daemon runs
 forceplan/<cell>/<arm>/alive            liveliness token per arm served by the daemon
 forceplan/<cell>/<arm>/state            state stream (msgpack, STATE_VERSION)
@@ -12,17 +14,10 @@ from __future__ import annotations
 
 import re
 
+from forceplan.adapters.zenoh.schemas import COMMAND_TABLE
+
 ROOT = "forceplan"
-COMMANDS: tuple[str, ...] = (
-    "status",
-    "start",
-    "stop",
-    "pause",
-    "resume",
-    "tare",
-    "set_force",
-    "load_task",
-)
+COMMANDS: tuple[str, ...] = tuple(command.name for command in COMMAND_TABLE)
 
 _CHUNK = re.compile(r"^[A-Za-z0-9_.-]+$")
 

@@ -8,6 +8,7 @@ never raises anything but `RequestError`, whose message names what was wrong.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Final, TypedDict
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
@@ -32,7 +33,7 @@ class Empty(_Request):
 
 
 class SetForce(_Request):
-    newtons: float = Field(description="desired normal force, N")
+    newtons: float = Field(description="desired normal force, N (pushing, under the limit)")
 
     @field_validator("newtons")
     @classmethod
@@ -46,16 +47,35 @@ class LoadTask(_Request):
     toml: str = Field(min_length=1, description="experiment-file text (TOML)")
 
 
-REQUESTS: Final[dict[str, type[_Request]]] = {
-    "status": Empty,
-    "start": Empty,
-    "stop": Empty,
-    "pause": Empty,
-    "resume": Empty,
-    "tare": Empty,
-    "set_force": SetForce,
-    "load_task": LoadTask,
-}
+@dataclass(frozen=True)
+class Command:
+    """One remote command: its wire name (`forceplan/<cell>/cmd/<name>`), its request model,
+    the `ControlApi` method that serves it (called with the request's fields as keyword
+    arguments) and its help text. The zenoh dispatch, request validation and the CLI's
+    `forceplan client` subcommands are all derived from `COMMAND_TABLE`."""
+
+    name: str
+    request: type[_Request]
+    method: str
+    help: str
+
+    @property
+    def cli_name(self) -> str:
+        return self.name.replace("_", "-")
+
+
+COMMAND_TABLE: Final[tuple[Command, ...]] = (
+    Command("status", Empty, "status", "print the daemon's state per arm (read-only)"),
+    Command("start", Empty, "start_task", "start the loaded task from idle or done"),
+    Command("stop", Empty, "stop", "retract and stop the task; acknowledges a fault"),
+    Command("pause", Empty, "pause", "freeze the task clock, keep controlling the force"),
+    Command("resume", Empty, "resume", "continue a paused task"),
+    Command("tare", Empty, "tare", "zero the force sensor (refused in contact)"),
+    Command("set_force", SetForce, "set_force", "override the desired normal force, N"),
+    Command("load_task", LoadTask, "load_task", "load an experiment file's [task] (no start)"),
+)
+COMMANDS_BY_NAME: Final[dict[str, Command]] = {c.name: c for c in COMMAND_TABLE}
+REQUESTS: Final[dict[str, type[_Request]]] = {c.name: c.request for c in COMMAND_TABLE}
 
 
 def decode_request(name: str, payload: bytes) -> _Request:

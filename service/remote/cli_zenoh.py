@@ -19,10 +19,10 @@ from typing import Any
 import zenoh
 
 from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.adapters.zenoh.schemas import COMMAND_TABLE, Command
 from forceplan.service.remote.client import ControlClient, StateWatcher, StreamStats
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-_SIMPLE = ("status", "start", "stop", "pause", "resume", "tare")
 
 
 def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,12 +33,14 @@ def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentPars
     client.add_argument("--config", help="zenoh json5 client config (credentials, TLS)")
     client.add_argument("--timeout", type=float, default=2.0, help="command reply timeout, s")
     actions = client.add_subparsers(dest="action", required=True)
-    for name in _SIMPLE:
-        actions.add_parser(name)
-    force = actions.add_parser("set-force", help="override the desired normal force")
-    force.add_argument("newtons", type=float)
-    load = actions.add_parser("load-task", help="load an experiment file's task")
-    load.add_argument("file", type=Path)
+    for command in COMMAND_TABLE:  # one subcommand per remote command, a positional per field
+        action = actions.add_parser(command.cli_name, help=command.help)
+        action.set_defaults(command=command)
+        for field, info in command.request.model_fields.items():
+            if field == "toml":  # the CLI reads the file; the wire carries its text
+                action.add_argument("file", type=Path, help="experiment file (TOML)")
+            else:
+                action.add_argument(field, type=float, help=info.description)
     watch = actions.add_parser("watch", help="live view of force, position error and state")
     watch.add_argument("--duration", type=float, help="stop after S seconds")
     watch.add_argument("--count-only", action="store_true", help="print a JSON count summary")
@@ -96,12 +98,12 @@ def _run_client(args: argparse.Namespace) -> int:
 
 
 def _command(client: ControlClient, args: argparse.Namespace) -> int:
-    if args.action == "set-force":
-        reply = client.set_force(args.newtons, timeout=args.timeout)
-    elif args.action == "load-task":
-        reply = client.load_task(args.file.read_text(), timeout=args.timeout)
-    else:
-        reply = client.call(args.action, timeout=args.timeout)
+    command: Command = args.command
+    fields = {
+        field: args.file.read_text() if field == "toml" else getattr(args, field)
+        for field in command.request.model_fields
+    }
+    reply = client.call(command.name, fields, timeout=args.timeout)
     print(json.dumps(reply, default=str))
     return 0 if reply.get("ok") else 1
 

@@ -45,7 +45,7 @@ class ControlApi(Protocol):
         threshold) and stays the setpoint margin below the force limit."""
         ...
 
-    def load_task(self, toml_text: str) -> None:
+    def load_task(self, toml: str) -> None:
         """Replace [task] (and [controller]) from an experiment-file text. Refused unless
         idle/done, or when it tries to change [cell] or [safety]; never starts by itself."""
         ...

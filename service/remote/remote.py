@@ -20,7 +20,7 @@ import zenoh
 
 from forceplan.adapters.zenoh.commands import CommandServer
 from forceplan.adapters.zenoh.liveliness import Presence
-from forceplan.adapters.zenoh.schemas import LoadTask, SetForce, error_reply, ok_reply
+from forceplan.adapters.zenoh.schemas import COMMANDS_BY_NAME, error_reply, ok_reply
 from forceplan.adapters.zenoh.state import StatePublisher
 from forceplan.service.core.cycle import StepRecord
 from forceplan.service.remote.control_api import CommandRejected, ControlApi
@@ -28,20 +28,14 @@ from forceplan.service.remote.control_api import CommandRejected, ControlApi
 
 def dispatch(api: ControlApi, name: str, request: object) -> bytes:
     """Run one validated command on `api` (loop thread) and encode the reply."""
+    command = COMMANDS_BY_NAME.get(name)
+    if command is None or not isinstance(request, command.request):
+        return error_reply(f"command {name!r} has no handler", "internal")
     try:
-        if name == "status":
-            return ok_reply(status=api.status())
-        if name == "set_force" and isinstance(request, SetForce):
-            api.set_force(request.newtons)
-        elif name == "load_task" and isinstance(request, LoadTask):
-            api.load_task(request.toml)
-        elif name in _PLAIN:
-            getattr(api, _PLAIN[name])()
-        else:
-            return error_reply(f"command {name!r} has no handler", "internal")
+        result = getattr(api, command.method)(**request.model_dump())
     except CommandRejected as exc:
         return error_reply(f"{name} rejected: {exc.reason}", "rejected")
-    return ok_reply()
+    return ok_reply(status=result) if name == "status" else ok_reply()
 
 
 def snapshot_from_step(out: StepRecord) -> dict[str, Any]:
@@ -57,15 +51,6 @@ def snapshot_from_step(out: StepRecord) -> dict[str, Any]:
         "position_error": out.x_d[:3] - out.x[:3],
         "x_f": out.x_f,
     }
-
-
-_PLAIN = {
-    "start": "start_task",
-    "stop": "stop",
-    "pause": "pause",
-    "resume": "resume",
-    "tare": "tare",
-}
 
 
 class RemoteControl:

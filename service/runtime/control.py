@@ -77,8 +77,8 @@ class CellControl:
     def set_force(self, newtons: float) -> None:
         self._run("set_force", lambda: self.cell.set_force(newtons), f"{newtons:g} N")
 
-    def load_task(self, toml_text: str) -> None:
-        self._run("load_task", lambda: self._load(toml_text), "")
+    def load_task(self, toml: str) -> None:
+        self._run("load_task", lambda: self._load(toml), "")
 
     def _load(self, toml_text: str) -> None:
         for name, arm in self.cell.arms.items():

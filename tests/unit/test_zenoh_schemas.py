@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import msgpack
 import numpy as np
@@ -92,3 +93,38 @@ def test_state_round_trip_with_numpy() -> None:
                        "state": "track"}  # fmt: skip
     assert decode_state(msgpack.packb({"v": 2})) is None
     assert decode_state(b"\xc1") is None
+
+
+def test_one_command_table_drives_dispatch_and_the_cli() -> None:
+    import argparse
+
+    from forceplan.adapters.zenoh.schemas import COMMAND_TABLE, decode_reply
+    from forceplan.service.remote.cli_zenoh import add_subcommands
+    from forceplan.service.remote.control_api import ControlApi
+    from forceplan.service.remote.remote import dispatch
+
+    calls: list[tuple[str, dict[str, object]]] = []
+
+    class Recorder:
+        def __getattr__(self, method: str) -> object:
+            return lambda **kwargs: calls.append((method, kwargs)) or {"seen": method}
+
+    api: ControlApi = Recorder()  # type: ignore[assignment]
+    examples: dict[str, dict[str, Any]] = {
+        "set_force": {"newtons": 12.0},
+        "load_task": {"toml": "x"},
+    }
+    for command in COMMAND_TABLE:
+        fields = examples.get(command.name, {})
+        reply = decode_reply(dispatch(api, command.name, command.request(**fields)))
+        assert reply["ok"], reply
+        assert calls[-1] == (command.method, fields)
+        assert hasattr(ControlApi, command.method)
+    parser = argparse.ArgumentParser()
+    add_subcommands(parser.add_subparsers(dest="sub"))
+    client = parser.parse_args(["client", "set-force", "12.5"])
+    assert client.command.name == "set_force" and client.newtons == 12.5
+    for command in COMMAND_TABLE:
+        argv = ["client", command.cli_name]
+        argv += {"set_force": ["3"], "load_task": ["x.toml"]}.get(command.name, [])
+        assert parser.parse_args(argv).command is command
