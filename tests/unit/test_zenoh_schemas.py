@@ -107,7 +107,11 @@ def test_one_command_table_drives_dispatch_and_the_cli() -> None:
 
     class Recorder:
         def __getattr__(self, method: str) -> object:
-            return lambda **kwargs: calls.append((method, kwargs)) or {"seen": method}
+            def call(**kwargs: object) -> dict[str, str]:
+                calls.append((method, kwargs))
+                return {"seen": method}
+
+            return call
 
     api: ControlApi = Recorder()  # type: ignore[assignment]
     examples: dict[str, dict[str, Any]] = {
