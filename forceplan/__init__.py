@@ -7,4 +7,9 @@ experiment files). They install under this one namespace, `forceplan.service`,
 them, so the checkout, an editable install and a wheel all import the same names.
 """
 
+from pathlib import Path
+
 __version__ = "0.2.0"
+
+CONFIGS = Path(__file__).parent / "configs"
+"""The shipped robot model and experiment files (package data in a wheel)."""

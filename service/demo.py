@@ -17,9 +17,10 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from forceplan.service.analysis.report import print_report, report
-from forceplan.service.processes import REPO_ROOT, running_cell
+from forceplan import CONFIGS
+from forceplan.service.processes import running_cell
 
-EXPERIMENTS = {"exp1": REPO_ROOT / "configs" / "exp1_rigid_circle.toml"}
+EXPERIMENTS = {"exp1": CONFIGS / "exp1_rigid_circle.toml"}
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
     console = console or Console()
     config = options.config or EXPERIMENTS[options.experiment]
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    out_dir = options.out_dir or REPO_ROOT / "runs" / stamp
+    out_dir = options.out_dir or Path.cwd() / "runs" / stamp
     out_dir.mkdir(parents=True, exist_ok=True)
     console.print(
         f"[bold]forceplan demo {options.experiment}[/] — sim "

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import IO
 
 READY_TIMEOUT_S = 60.0
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[1]  # the checkout (tests and benchmarks only)
 
 
 def free_udp_port() -> int:
@@ -125,6 +125,4 @@ def running_cell(
 
 
 def _spawn(command: list[str], log: IO[str], env: dict[str, str]) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=log, text=True, env=env, cwd=REPO_ROOT
-    )
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=log, text=True, env=env)
