@@ -44,6 +44,25 @@ def test_law_bound_stops_the_integral_winding_up() -> None:
     assert x_f[2] < 1e-3 - 3e-5 * 10.0 * 0.04 * 0.9
 
 
+def test_back_calculation_leaves_the_integral_the_bound_less_the_p_term() -> None:
+    """Gains where the P term is half the bound, so forgetting it in the back-calculation shows.
+
+    k_p = 1e-4 m/N, k_i = 1e-3 m/(N s), |x_f| ≤ 1e-3 m, e = 5 N over dt = 1 s:
+      ∫e = 5 N s, x_f = 1e-4·5 + 1e-3·5 = 5.5e-3 m > 1e-3 m  → clamped to 1e-3 m;
+      back-calculated ∫e = (1e-3 − 1e-4·5) / 1e-3 = 0.5 N s   (without the P term: 1.0 N s).
+    Then e = 0 for dt = 0: x_f = k_i ∫e = 5e-4 m                  (without: 1e-3 m, still at the
+    bound), and e = −5 N for dt = 0: x_f = −5e-4 + 5e-4 = 0 m      (without: 5e-4 m).
+    """
+    law = _law(kp=1e-4, ki=1e-3, bound=1e-3)
+    x_f = law.update(np.array([0.0, 0.0, 5.0]), 1.0)
+    assert x_f[2] == pytest.approx(1e-3)
+    assert law.saturated
+    assert law.integral[2] == pytest.approx(0.5)
+    assert law.update(np.zeros(3), 0.0)[2] == pytest.approx(5e-4)
+    assert not law.saturated
+    assert law.update(np.array([0.0, 0.0, -5.0]), 0.0)[2] == pytest.approx(0.0, abs=1e-12)
+
+
 def test_law_reset_is_bumpless() -> None:
     law = _law()
     law.reset(np.array([0.0, 0.0, 4e-4]), np.array([0.0, 0.0, 2.0]))

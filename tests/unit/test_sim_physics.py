@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import pytest
 
 from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.config import ContactConfig
+from forceplan.sim_robot.contact import PlaneContact
 from forceplan.sim_robot.motion import Mci, SimpleCommand
 from forceplan.sim_robot.scenarios import make_cell, servo_sinusoid_error, surface_target
 
@@ -103,16 +106,45 @@ def test_rigid_press_integral_raises_force_then_supervision_stops() -> None:
     assert fb.collision and not fb.motors_on
 
 
-@pytest.mark.parametrize("hz", [1000, 4000])
-def test_fast_impact_is_stable(hz: int) -> None:
-    """Hit the rigid plane at ~50 mm/s; the symplectic step with implicit joint damping stays
-    bounded at 1 kHz and agrees with 4 kHz."""
+def test_contact_damping_resists_the_normal_speed() -> None:
+    """Kelvin–Voigt by hand: F_n = k δ − c v_n (v_n < 0 going in), clamped at 0.
+
+    Plane z = 0 with n = +z, tip radius r = 5 mm, tool z straight down: the sphere's centre is
+    p_tcp + r n, so the gap is p_tcp,z and p_tcp = (0, 0, −1 mm) is δ = 1 mm.
+    k = 1e5 N/m, c = 8 ms · k = 800 N s/m (the default DAMPING_TIME_S):
+      pressing in at 50 mm/s:  F = 1e5·1e-3 + 800·0.05 = 100 + 40 = 140 N
+      at rest:                 F = 100 N
+      pulling out at 50 mm/s:  F = 100 − 40 = 60 N
+      pulling out at 0.2 m/s:  100 − 160 < 0 → no force (a contact never pulls)
+    """
+    contact = PlaneContact(
+        np.zeros(3), np.array([0.0, 0.0, 1.0]), ContactConfig(kind="rigid"), tip_radius=0.005
+    )
+    tcp, z_tool, flange = np.array([0.0, 0.0, -1e-3]), np.array([0.0, 0.0, -1.0]), np.zeros(3)
+    assert contact.gap(tcp, z_tool) == pytest.approx(-1e-3)
+
+    def normal_force(v_n: float) -> float:
+        result = contact.force(tcp, z_tool, flange, np.array([0.0, 0.0, v_n]), np.zeros(3))
+        return 0.0 if result is None else float(result[0][2])
+
+    assert normal_force(-0.05) == pytest.approx(140.0)
+    assert normal_force(0.0) == pytest.approx(100.0)
+    assert normal_force(0.05) == pytest.approx(60.0)
+    assert normal_force(0.2) == 0.0
+
+
+@functools.cache
+def _impact(hz: int) -> tuple[float, bool, float]:
+    """Hit the rigid plane fast, then press 2 mm deep: (peak force N, motors on, final force N).
+
+    The collision force limit is lifted to 1e4 N so the peak is seen whole; the 300 N m joint
+    torque limit stays. Cached: the stability and the rate-agreement tests share the runs."""
     cell = make_cell({"sim": {"physics_hz": hz, "supervision": {"collision_force_n": 1e4}}})
     arm = cell.arms[0]
     q = surface_target(arm, cell, 0.002)
     q_far = arm.plant.q + 5.0 * (q - arm.plant.q)  # way below: the speed law saturates
-    dq = (q - arm.plant.q) / 0.5  # 0.5 s to the surface (27 mm) ≈ 54 mm/s
-    for _ in range(round(1.5 / cell.cycle_s)):
+    dq = (q - arm.plant.q) / 0.5
+    for _ in range(round(1.5 / cell.cycle_s)):  # touches down at ≈ 0.23 m/s along −n
         cell.accept(0, SimpleCommand(joints=q_far, joint_speeds=dq))
         cell.step_cycle()
         assert np.all(np.isfinite(arm.plant.q))
@@ -122,13 +154,27 @@ def test_fast_impact_is_stable(hz: int) -> None:
         cell.accept(0, SimpleCommand(joints=q))
         cell.step_cycle()
     assert np.all(np.isfinite(arm.plant.v))
-    assert arm.max_contact_force < 5000.0
-    _IMPACT[hz] = arm.max_contact_force
-    if len(_IMPACT) == 2:
-        assert _IMPACT[1000] == pytest.approx(_IMPACT[4000], rel=0.15)
+    return arm.max_contact_force, arm.motors_on, float(np.linalg.norm(arm.contact_force))
 
 
-_IMPACT: dict[int, float] = {}
+@pytest.mark.parametrize("hz", [1000, 4000])
+def test_fast_impact_is_stable(hz: int) -> None:
+    """The symplectic step with implicit joint damping stays bounded at 1 and 4 kHz.
+
+    Bounds: the press ends 2 mm deep, k δ = 1e5 · 0.002 = 200 N (≈ 211 N measured 0.3 s after
+    touch-down, the servo still pushing), and the peak cannot be below that. Measured peak:
+    320 N at 1 kHz, 316 N at 4 kHz; the upper bound 385 N is that +20 %. With the contact's
+    damping sign flipped (energy pumped in on the way down) the peak is 461 N and the joint
+    torque supervision stops the arm, which a damped touch at this speed does not trigger."""
+    peak, motors_on, final = _impact(hz)
+    assert final == pytest.approx(200.0, rel=0.1)  # still settling: 211 N measured
+    assert final < peak < 385.0
+    assert motors_on
+
+
+def test_impact_agrees_between_physics_rates() -> None:
+    """1 kHz against 4 kHz: measured 320.4 N and 315.8 N (1.5 % apart); bound 5 %."""
+    assert _impact(1000)[0] == pytest.approx(_impact(4000)[0], rel=0.05)
 
 
 def test_tool_weight_follows_orientation() -> None:
