@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -12,7 +13,7 @@ import pytest
 
 from forceplan.service.analysis.telemetry import read_recording
 from forceplan.service.config import ExperimentConfig
-from forceplan.service.core.robot import ArmTarget, LinkEvent, RobotState
+from forceplan.service.core.robot import ArmTarget, LinkEvent, RobotMode, RobotState
 from forceplan.service.core.supervisor import State
 from forceplan.service.remote.control_api import CommandRejected
 from forceplan.service.runtime.daemon import Daemon, DaemonOptions
@@ -69,14 +70,56 @@ class MemoryLink:
         return None
 
 
+class FailingRobotLink(MemoryLink):
+    """A MemoryLink whose robot fails from robot time `at` on: it goes silent for
+    `silent_polls` of the daemon's polls, or it reports an MCI error (mode ERROR) from then on.
+
+    A silent poll returns None as a real link does once `timeout` has passed without feedback;
+    no wall time is spent, but the robot's clock runs on by `timeout` (the arm stood still)."""
+
+    def __init__(
+        self, robot: FakeRobot, mode: str, *, at: float, silent_polls: int = 0, mci_error: bool
+    ) -> None:
+        super().__init__(robot, mode)
+        self.at = at
+        self.silent_polls = silent_polls
+        self.mci_error = mci_error
+        self.failed_at: float | None = None  # robot time of the first failure
+
+    async def next_state(self, timeout: float | None) -> RobotState | None:
+        if self.robot.t < self.at:
+            return await super().next_state(timeout)
+        if self.failed_at is None:
+            self.failed_at = self.robot.t
+        if self.silent_polls > 0:
+            self.silent_polls -= 1
+            await asyncio.sleep(0)
+            self.robot.t += timeout or 0.0
+            return None
+        if self.mci_error:
+            self.robot.mode = RobotMode.ERROR
+        return await super().next_state(timeout)
+
+
 def _daemon(
     config: ExperimentConfig, tmp_path: Path, **options: object
 ) -> tuple[Daemon, MemoryLink]:
-    robot = _robot(config)
-    link = MemoryLink(robot, config.controller.command_mode)
+    link = MemoryLink(_robot(config), config.controller.command_mode)
+    return _with_link(config, tmp_path, link, **options), link
+
+
+def _failing(tmp_path: Path, **failure: Any) -> tuple[Daemon, FailingRobotLink]:
+    """exp1 with a 3 s task, a robot that fails as `failure` says, exiting when the arm rests."""
+    config = _config(duration=3.0)
+    link = FailingRobotLink(_robot(config), config.controller.command_mode, **failure)
+    return _with_link(config, tmp_path, link, exit_when_done=True), link
+
+
+def _with_link(
+    config: ExperimentConfig, tmp_path: Path, link: MemoryLink, **options: Any
+) -> Daemon:
     register_link("memory", lambda _settings: link)
-    opts = DaemonOptions(out_dir=tmp_path, transport="memory", **options)  # type: ignore[arg-type]
-    return Daemon(config, opts), link
+    return Daemon(config, DaemonOptions(out_dir=tmp_path, transport="memory", **options))
 
 
 def test_daemon_runs_the_task_to_done_and_records_every_cycle(tmp_path: Path) -> None:
@@ -167,3 +210,59 @@ def test_tare_is_refused_in_contact(tmp_path: Path) -> None:
     daemon.cell.arms["rob1"].supervisor.go(State.TRACK, "test", 0.0)
     with pytest.raises(CommandRejected, match="contact"):
         daemon.control.tare()
+
+
+# With duration = 3 s the exp1 task tracks from robot time ≈ 6.9 s to ≈ 10.0 s (approach and
+# settle take the first 6.9 s): a failure at 8.0 s happens mid-track, the tool pressing.
+MID_TRACK_S = 8.0
+
+
+def test_robot_silence_mid_track_faults_and_retracts_when_feedback_returns(
+    tmp_path: Path,
+) -> None:
+    """The daemon's watchdog: one poll without feedback for feedback_timeout (0.5 s) in track.
+
+    Expected from the fault table (README, "The task and its safety"): the silence faults the
+    arm at once (track → fault, "robot feedback lost (watchdog)"); nothing can be commanded
+    while the robot is silent, so the retract is owed and runs first when feedback returns
+    (fault → retract), then the arm faults again off the surface; the daemon exits 1."""
+    daemon, link = _failing(tmp_path, at=MID_TRACK_S, silent_polls=1, mci_error=False)
+    assert asyncio.run(daemon.run()) == 1
+    events = read_recording(tmp_path / "run.mcap").events
+    assert [event.kind for event in events][-4:] == [
+        "contact->track",
+        "track->fault",
+        "fault->retract",
+        "retract->fault",
+    ]
+    lost, back = events[-3], events[-2]
+    assert lost.detail == "robot feedback lost (watchdog)"
+    assert link.failed_at is not None
+    assert lost.t == pytest.approx(link.failed_at - 0.004)  # the last state before silence
+    assert back.t == pytest.approx(link.failed_at + 0.5)  # the robot's clock ran on 0.5 s
+    assert "feedback lost" in back.detail
+    assert np.linalg.norm(link.robot.contact_force_world()) == 0.0  # off the surface
+    assert daemon.cell.arms["rob1"].supervisor.fault_reason == "robot feedback lost (watchdog)"
+
+
+def test_mci_error_mid_track_faults_on_that_robot_cycle_and_holds(tmp_path: Path) -> None:
+    """The robot reports an EGM (MCI) error: its motion layer has stopped taking targets, so
+    the arm faults without a retract (a retract could not be executed) and holds where it is.
+
+    The check runs on every robot cycle: the fault is recorded at the robot time of the first
+    state that reports the error, not at the next outer step (up to 9 cycles = 36 ms later
+    with the 25 Hz outer rate of a 250 Hz robot). The hold is the measured pose: q_d = q."""
+    daemon, link = _failing(tmp_path, at=MID_TRACK_S, mci_error=True)
+    assert asyncio.run(daemon.run()) == 1
+    recording = read_recording(tmp_path / "run.mcap")
+    kinds = [event.kind for event in recording.events]
+    assert kinds[-2:] == ["contact->track", "track->fault"]  # no retract
+    fault = recording.events[-1]
+    assert "MCI" in fault.detail
+    assert link.failed_at is not None
+    assert fault.t == pytest.approx(link.failed_at)
+    table = recording.cycles["rob1"]
+    last = len(table.t) - 1
+    assert table.t[last] == pytest.approx(link.failed_at)
+    assert table.state[last] == "fault"
+    assert np.array_equal(table.q_d[last], table.q[last])
