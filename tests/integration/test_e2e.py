@@ -57,16 +57,35 @@ def egm_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, 
     return out, _demo(out)
 
 
+# exp1 as measured in lockstep, seed 1 (the demo's), after the core's reshape: e RMSE
+# 0.1061 mm, L∞ 0.1501 mm; e_fz RMSE 0.0842 N, L∞ 0.626 N — about 8× below the paper's row
+# (0.904 mm / 1.2708 mm, 0.5855 N / 1.8679 N), so the paper's row could not catch a regression.
+# The bounds are twice what we measure: the sim's world may soon get realistic errors (another
+# engineer's work) that raise them somewhat; more than 2× is a regression to look at.
+E_RMSE_MAX_MM = 0.22
+E_LINF_MAX_MM = 0.30
+E_FZ_RMSE_MAX_N = 0.17
+E_FZ_LINF_MAX_N = 1.25
+# A lower bound from the contact alone: e = ‖x − x_0‖ with x_0 on the undeformed plane, and
+# the probe sinks F/k into the k = 1e5 N/m contact. With F ≈ F_d(τ) = 1 + 9 (1 − e^(−τ/10 s))
+# N over the 60 s circle, RMS(F_d)/k = 0.0876 mm (mean 0.0850 mm), so e RMSE ≥ ≈ 0.088 mm
+# whatever the tracking; 0.07 mm leaves 20 % for the force error and the filter. (Measured:
+# e_n RMSE 0.0864 mm, the normal part, 1.4 % from that; e = √(e_n² + e_t²) = √(0.0864² +
+# 0.0615²) = 0.1061 mm with the in-plane tracking error e_t.)
+E_RMSE_MIN_MM = 0.07
+
+
 @pytest.mark.timeout(600)
-def test_demo_exp1_fast_reaches_the_papers_row(
+def test_demo_exp1_fast_stays_near_what_we_measure(
     egm_demo: tuple[Path, dict[str, dict[str, Any]]],
 ) -> None:
     out, indexes = egm_demo
+    print({name: (index["rmse"], index["linf"]) for name, index in indexes.items()})
     assert indexes["e"]["unit"] == "mm"
-    assert indexes["e"]["rmse"] <= 0.904  # the paper's experiment 1 row
-    assert indexes["e_fz"]["rmse"] <= 0.586
-    assert indexes["e"]["linf"] <= 1.2708
-    assert indexes["e_fz"]["linf"] <= 1.8679
+    assert E_RMSE_MIN_MM <= indexes["e"]["rmse"] <= E_RMSE_MAX_MM
+    assert indexes["e"]["linf"] <= E_LINF_MAX_MM
+    assert indexes["e_fz"]["rmse"] <= E_FZ_RMSE_MAX_N
+    assert indexes["e_fz"]["linf"] <= E_FZ_LINF_MAX_N
     for name in ("exp1_force.png", "exp1_xyz.png", "exp1_position_error.png", "run.mcap"):
         assert (out / name).stat().st_size > 1000
     recording = read_recording(out / "run.mcap")

@@ -117,7 +117,13 @@ def test_killed_service_token_disappears_within_2s(router: str) -> None:
         assert gone and elapsed < 2.0
 
 
-def test_watch_receives_states_at_250hz(router: str) -> None:
+def test_watch_receives_every_state_the_publisher_sent(router: str) -> None:
+    """Loss, not throughput: what the watcher received against what the publisher sent.
+
+    The publisher numbers its states (`seq` = 0, 1, ... = its count of sent messages), so the
+    watcher's window first_seq..last_seq is exactly what was sent while it listened, however
+    fast a busy machine let the publisher go. Zenoh over loopback TCP is reliable: every one
+    of them should arrive (measured: ratio 1.0); 0.99 leaves room for one in a hundred."""
     service = _service(router, "--rate", "250")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     try:
@@ -128,11 +134,19 @@ def test_watch_receives_states_at_250hz(router: str) -> None:
             cwd=ROOT, env=env, capture_output=True, text=True, timeout=60,
         )  # fmt: skip
     finally:
-        stop(service)
+        out = stop(service)
     assert watch.returncode == 0, watch.stderr
     summary = json.loads(watch.stdout.strip().splitlines()[-1])
-    arm = summary["arms"]["rob1"]
     print(summary)
     assert summary["daemon_alive"] is True
-    assert arm["received"] > 0.8 * 5 * 250  # generous: 2 shared cores
-    assert arm["ratio"] >= 0.99 and arm["bad"] == 0
+    arm = summary["arms"]["rob1"]
+    sent = last_json(out)["sent"]
+    assert isinstance(sent, int)
+    window = arm["last_seq"] - arm["first_seq"] + 1  # what the publisher sent meanwhile
+    assert arm["last_seq"] < sent  # the watcher saw no state the publisher did not send
+    # A sample large enough for the ratio to mean something (not a rate: 50 is 4 % of what
+    # 250 Hz gives in 5 s).
+    assert window >= 50
+    assert arm["received"] / window >= 0.99 and arm["ratio"] >= 0.99
+    assert arm["missing"] == window - arm["received"]
+    assert arm["bad"] == 0 and arm["out_of_order"] == 0
