@@ -36,5 +36,13 @@ wheel-check:
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
 
+# Mutation testing (mutmut, [tool.mutmut] in pyproject.toml) of the control core, the EGM codec
+# and the supervisor against the fast unit tests; not in CI: all of it takes hours on 2 cores.
+# Narrow it with mutant-name globs: make mutate MUTANTS='forceplan.service.core.law.*'
+MUTANTS ?=
+mutate: $(STAMP)
+	$(BIN)/mutmut run $(MUTANTS)
+	$(BIN)/mutmut results
+
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache mutants

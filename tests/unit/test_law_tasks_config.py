@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,47 @@ def test_back_calculation_leaves_the_integral_the_bound_less_the_p_term() -> Non
     assert law.update(np.zeros(3), 0.0)[2] == pytest.approx(5e-4)
     assert not law.saturated
     assert law.update(np.array([0.0, 0.0, -5.0]), 0.0)[2] == pytest.approx(0.0, abs=1e-12)
+    assert law.integral.dtype == np.float64  # a plain float vector, not an object array
+
+
+def test_a_new_law_and_a_plain_reset_hold_no_correction() -> None:
+    """x_f = 0 before the first step (an idle arm records x_f), and reset() without a
+    bumpless value starts from x_f = 0, ∫e = 0 and unsaturated again, even from saturation."""
+    law = _law()
+    assert np.array_equal(law.correction, np.zeros(3))
+    assert np.array_equal(law.integral, np.zeros(3))
+    assert law.saturated is False
+    law.update(np.array([0.0, 0.0, 1e6]), 0.04)  # far beyond the 5 mm bound
+    assert law.saturated
+    law.reset()
+    assert law.saturated is False
+    assert np.array_equal(law.correction, np.zeros(3))
+    assert np.array_equal(law.integral, np.zeros(3))
+    assert law.update(np.array([0.0, 0.0, 4.0]), 0.0)[2] == pytest.approx(2e-7 * 4.0)
+
+
+def test_a_pure_p_law_stores_no_integral_and_warns_nothing() -> None:
+    """k_i = 0 is a valid gain (the config allows non-negative gains): x_f = k_p e only.
+
+    k_p = 0.25, |x_f| ≤ 1 (binary-exact numbers, so "at the bound" is exact): e = 4 gives
+    x_f = 1.0, at the bound and so not saturated; e = 8 gives 2.0, clamped to 1.0, and the
+    back-calculation, which divides by k_i, must store no integral (∫e = 0); e = −2 then gives
+    −0.5 exactly. No division by k_i = 0 may warn (x/0 on the force axis, 0/0 on the others)
+    in the loop, in update or in reset."""
+    law = _law(kp=0.25, ki=0.0, bound=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert law.update(np.array([0.0, 0.0, 4.0]), 0.04)[2] == 1.0
+        assert not law.saturated
+        assert law.update(np.array([0.0, 0.0, 8.0]), 0.04)[2] == 1.0
+        assert law.saturated
+        assert np.array_equal(law.integral, np.zeros(3))
+        assert law.update(np.array([0.0, 0.0, -2.0]), 0.04)[2] == -0.5
+        law.reset(np.array([0.0, 0.0, 0.5]), np.array([0.0, 0.0, 2.0]))  # 0.5 − 0.25·2 = 0
+        assert np.array_equal(law.integral, np.zeros(3))
+        law.reset(np.array([0.0, 0.0, 0.5]))  # 0.5 / k_i
+        assert np.array_equal(law.integral, np.zeros(3))
+        assert law.correction[2] == 0.5
 
 
 def test_law_reset_is_bumpless() -> None:
