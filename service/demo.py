@@ -16,8 +16,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from forceplan.service.analysis.report import print_report, report
 from forceplan import CONFIGS
+from forceplan.service.analysis.report import print_report, report
 from forceplan.service.processes import running_cell
 
 EXPERIMENTS = {"exp1": CONFIGS / "exp1_rigid_circle.toml"}
