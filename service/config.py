@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from forceplan.adapters.cellfile import (
     CellConfig,
@@ -23,6 +23,8 @@ from forceplan.adapters.cellfile import (
     validate,
 )
 from forceplan.adapters.cellfile import ConfigError as ConfigError
+from forceplan.service.cooperative_config import CooperativeTaskConfig
+from forceplan.service.profiles import ForceProfile
 
 ROBOT_CYCLE_HZ = 250.0
 
@@ -117,34 +119,6 @@ Primitive = Annotated[
 ]
 
 
-class ConstantForce(FileModel):
-    kind: Literal["constant"] = "constant"
-    start: float = 0.0
-    value: float
-
-
-class ExponentialForce(FileModel):
-    """initial + rise (1 − exp(−rate (t − start))) (the paper's profiles)."""
-
-    kind: Literal["exponential"] = "exponential"
-    start: float = 0.0
-    initial: float
-    rise: float
-    rate: float = Field(gt=0.0)
-
-
-class RampForce(FileModel):
-    """initial + slope (t − start) (the paper's insertion profile)."""
-
-    kind: Literal["ramp"] = "ramp"
-    start: float = 0.0
-    initial: float
-    slope: float
-
-
-ForceProfile = Annotated[ConstantForce | ExponentialForce | RampForce, Field(discriminator="kind")]
-
-
 class ApproachConfig(FileModel):
     clearance: float = Field(default=0.02, gt=0.0, le=0.5)  # m above the start point
     transfer_speed: float = Field(default=0.05, gt=0.0, le=0.5)  # m/s to the pre-contact point
@@ -164,6 +138,9 @@ class RetractConfig(FileModel):
 
 
 class TaskConfig(FileModel):
+    """One arm on a surface (experiment 1): a path on the plane and a normal force."""
+
+    kind: Literal["surface"] = "surface"
     name: str = "task"
     duration: float = Field(gt=0.0)
     trajectory: list[Primitive] = Field(min_length=1)
@@ -196,31 +173,54 @@ class SafetyConfig(FileModel):
     max_ik_failures: int = Field(default=5, ge=1)  # consecutive, then fault
 
 
+def _task_kind(value: Any) -> str:
+    kind = value.get("kind", "surface") if isinstance(value, dict) else getattr(value, "kind", "")
+    return kind if kind in ("surface", "cooperative") else "surface"
+
+
+AnyTask = Annotated[
+    Annotated[TaskConfig, Tag("surface")] | Annotated[CooperativeTaskConfig, Tag("cooperative")],
+    Discriminator(_task_kind),
+]
+
+
 class ExperimentConfig(FileModel):
     experiment: str
     cell: CellConfig
     controller: ControllerConfig = ControllerConfig()
-    task: TaskConfig
+    task: Annotated[
+        Annotated[TaskConfig, Tag("surface")]
+        | Annotated[CooperativeTaskConfig, Tag("cooperative")],
+        Discriminator(_task_kind),
+    ]
     safety: SafetyConfig = SafetyConfig()
     source: Path = Path(".")
     text: str = ""
 
     @model_validator(mode="after")
-    def _needs_surface(self) -> ExperimentConfig:
-        if self.cell.surface is None:
-            raise ValueError("cell.surface is required: the task is defined on a surface")
+    def _task_fits_the_cell(self) -> ExperimentConfig:
+        if isinstance(self.task, TaskConfig):
+            if self.cell.surface is None:
+                raise ValueError("cell.surface is required: the task is defined on a surface")
+            check_task(self.task, self.safety)
+        else:
+            check_cooperative_task(self.task, self.cell, self.safety)
         return self
 
-    @model_validator(mode="after")
-    def _physical_task(self) -> ExperimentConfig:
-        check_task(self.task, self.safety)
-        return self
+    @property
+    def surface_task(self) -> TaskConfig:
+        """The task, which the caller knows to be a surface task."""
+        if not isinstance(self.task, TaskConfig):
+            raise TypeError(f"{self.experiment} is not a surface task")
+        return self.task
 
     @property
     def force_setpoint_range(self) -> tuple[float, float]:
         """(exclusive low, inclusive high) N: above the contact threshold (a force that
         pushes), and the force limit less its margin."""
-        return setpoint_range(self.task, self.safety)
+        if isinstance(self.task, TaskConfig):
+            return setpoint_range(self.task, self.safety)
+        return self.task.grasp.contact_force, self.safety.max_force - self.safety.setpoint_margin
 
     @property
     def urdf_path(self) -> Path:
@@ -255,6 +255,26 @@ def check_task(task: TaskConfig, safety: SafetyConfig) -> None:
                 "a setpoint must push harder than approach.contact_force and stay "
                 "setpoint_margin below safety.max_force"
             )
+
+
+def check_cooperative_task(
+    task: CooperativeTaskConfig, cell: CellConfig, safety: SafetyConfig
+) -> None:
+    """Both arms in the cell, an object to hold, grasp forces inside the safe range."""
+    from forceplan.service.core.tasks import ForceSchedule  # (tasks imports this module)
+
+    names = [arm.name for arm in cell.arms]
+    if any(arm not in names for arm in task.arms) or task.arms[0] == task.arms[1]:
+        raise ValueError(f"task.arms {list(task.arms)} must be two of the cell's arms {names}")
+    high = safety.max_force - safety.setpoint_margin
+    schedule = ForceSchedule([stage.grasp_force for stage in task.stages])
+    times = np.linspace(0.0, task.duration, max(2, int(task.duration * 100) + 1))
+    forces = np.array([schedule(float(t))[0] for t in times])
+    if forces.max() > high or forces.min() < 0.0:
+        raise ValueError(
+            f"task.stages: the grasp force spans {forces.min():.2f}..{forces.max():.2f} N; it "
+            f"must stay in [0, {high:g}] N (safety.max_force less setpoint_margin)"
+        )
 
 
 def parse_experiment(text: str, source: Path = Path("<text>")) -> ExperimentConfig:

@@ -68,7 +68,7 @@ class Transfer(Phase):
     state = State.APPROACH
 
     def __init__(self, task: SurfaceTask, s: ArmState) -> None:
-        approach = task.config.task.approach
+        approach = task.spec.approach
         self.t0 = s.t
         self.origin = task.actuator.x_d.copy()
         self.R_from = task.actuator.R_d.copy()
@@ -125,7 +125,7 @@ class Descend(Phase):
         self.above = 0  # consecutive robot cycles above the contact threshold
 
     def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
-        approach = task.config.task.approach
+        approach = task.spec.approach
         travel = approach.approach_speed * (s.t - self.t0)
         if travel > approach.clearance + approach.max_travel:
             task.fault(f"no contact after {travel * 1000:.0f} mm of descent", s)
@@ -134,7 +134,7 @@ class Descend(Phase):
         return Reference(x_d, x_d, self.R_d, -task.normal * approach.approach_speed, ZERO3)
 
     def every_cycle(self, task: SurfaceTask, s: ArmState) -> bool:
-        approach = task.config.task.approach
+        approach = task.spec.approach
         self.above = self.above + 1 if s.normal_force > approach.contact_force else 0
         if self.above < approach.contact_cycles:
             return False
@@ -165,7 +165,7 @@ class Contact(Phase):
         self.t0 = t
 
     def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
-        if s.t - self.t0 >= task.config.task.approach.settle_time:
+        if s.t - self.t0 >= task.spec.approach.settle_time:
             track = Track(s.t)
             task.enter(track, "contact settled: task clock starts", s.t)
             return track.outer(task, s, dt)
@@ -193,7 +193,7 @@ class Track(Phase):
             self.paused_total += s.t - self.paused_at
             self.paused_at = None
         tau = self.time(s.t)
-        if tau >= task.config.task.duration:
+        if tau >= task.spec.duration:
             task.retract(s, State.DONE, "task finished")
             return None
         return task.force_motion(tau, s, dt, feedforward=not task.paused)
@@ -205,7 +205,7 @@ class Retract(Phase):
     state = State.RETRACT
 
     def __init__(self, task: SurfaceTask, s: ArmState, then: State) -> None:
-        retract = task.config.task.retract
+        retract = task.spec.retract
         self.t0 = s.t
         self.origin = s.x.copy()
         self.R_d = task.actuator.R_d.copy()
@@ -213,7 +213,7 @@ class Retract(Phase):
         self.then = then
 
     def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference:
-        retract = task.config.task.retract
+        retract = task.spec.retract
         u = min((s.t - self.t0) / self.duration, 1.0)
         x_d = self.origin + task.normal * (retract.distance * u)
         velocity = ZERO3 if u >= 1.0 else task.normal * retract.speed
@@ -239,6 +239,7 @@ class SurfaceTask:
         assert config.cell.surface is not None  # ExperimentConfig requires it
         self.name = name
         self.config = config
+        self.spec = config.surface_task
         self.law = law
         self.sensing = sensing
         self.actuator = actuator
@@ -249,8 +250,8 @@ class SurfaceTask:
         # Relative primitives (hold, line, sinusoid) start at the surface's point; a circle
         # carries its own centre.
         origin = np.array(config.cell.surface.point, dtype=float)
-        self.path = Path(config.task.trajectory, origin, self.normal)
-        self.forces = ForceSchedule(config.task.force)
+        self.path = Path(self.spec.trajectory, origin, self.normal)
+        self.forces = ForceSchedule(self.spec.force)
         self.start_point = self.path(0.0).position
         self.phase: Phase = Holding(State.IDLE)
         self.paused = False

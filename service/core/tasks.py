@@ -16,16 +16,13 @@ from numpy.typing import NDArray
 
 from forceplan.service.config import (
     CircleTrajectory,
-    ConstantForce,
-    ExponentialForce,
-    ForceProfile,
     HoldTrajectory,
     LineTrajectory,
     Primitive,
-    RampForce,
     SinusoidTrajectory,
 )
 from forceplan.service.core.vec import cross3
+from forceplan.service.profiles import ConstantForce, ExponentialForce, ForceProfile, RampForce
 
 FloatArray = NDArray[np.float64]
 

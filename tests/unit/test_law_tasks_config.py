@@ -69,7 +69,7 @@ def test_discrete_law_on_a_spring_matches_eq_37() -> None:
 
 def test_circle_matches_the_paper_parametrisation() -> None:
     config = load_experiment(CONFIG)
-    path = TaskPath(config.task.trajectory, np.zeros(3), NORMAL)
+    path = TaskPath(config.surface_task.trajectory, np.zeros(3), NORMAL)
     c, r, phi = np.array([0.9, 0.0, 0.5]), 0.04, math.radians(43.5)
     for t in (0.0, 7.0, 15.0, 33.0):  # t = 0 is the paper's start point (0, r cos φ, r sin φ)
         w = 2 * math.pi * t / 60.0
@@ -87,7 +87,7 @@ def test_circle_matches_the_paper_parametrisation() -> None:
 
 def test_force_profiles_and_stages() -> None:
     config = load_experiment(CONFIG)
-    forces = ForceSchedule(config.task.force)
+    forces = ForceSchedule(config.surface_task.force)
     assert forces(0.0) == pytest.approx((1.0, 0.9))
     assert forces(10.0)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.0)))
     text = CONFIG.read_text().replace(
@@ -95,7 +95,7 @@ def test_force_profiles_and_stages() -> None:
         '[[task.force]]\nkind = "ramp"\nstart = 20.0\ninitial = 4.0\nslope = 0.4\n\n'
         "[task.approach]",
     )
-    staged = ForceSchedule(parse_experiment(text).task.force)
+    staged = ForceSchedule(parse_experiment(text).surface_task.force)
     assert staged(19.9)[0] == pytest.approx(1 + 9 * (1 - math.exp(-1.99)))
     assert staged(30.0) == pytest.approx((8.0, 0.4))
     staged.override = 12.0
@@ -127,7 +127,7 @@ def test_line_and_hold_stages_continue_from_each_other() -> None:
         1,
     )
     config = parse_experiment(text)
-    path = TaskPath(config.task.trajectory, np.zeros(3), NORMAL)
+    path = TaskPath(config.surface_task.trajectory, np.zeros(3), NORMAL)
     at_ten = path(10.0).position
     assert path(12.5).position == pytest.approx(at_ten + np.array([0, 0, 0.05]))
     assert path(25.0).position == pytest.approx(at_ten + np.array([0, 0, 0.1]))
@@ -140,8 +140,8 @@ def test_line_and_hold_stages_continue_from_each_other() -> None:
         ("outer_rate_hz = 25.0", "outer_rate_hz = 30.0", "controller.outer_rate_hz"),
         ("kp = 2.0e-7", "kp = -1.0", "controller.kp"),
         ("normal = [0.0, -0.688355, 0.725374]", "normal = [0.0, 0.0, 2.0]", "cell.surface.normal"),
-        ("radius = 0.040", "radius = -0.04", "task.trajectory.0.circle.radius"),
-        ('kind = "exponential"', 'kind = "banana"', "task.force.0"),
+        ("radius = 0.040", "radius = -0.04", "task.surface.trajectory.0.circle.radius"),
+        ('kind = "exponential"', 'kind = "banana"', "task.surface.force.0"),
         ("max_force = 40.0", "max_force = 40.0\nmax_forse = 3", "safety.max_forse"),
         ("egm_port = 6511", 'egm_port = "x"', "cell.arms.0.egm_port"),
     ],
