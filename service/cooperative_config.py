@@ -56,13 +56,12 @@ class ObjectWaypoints(FileModel):
 
 
 class ObjectRotation(FileModel):
-    """ϑ(τ) about the object's `axis`: `rate` (eq. 52: ϑ = rate τ) or, with `omega`,
-    eq. 53: ϑ = offset + amplitude (1 − cos(ω τ)). Angles in rad."""
+    """ϑ(τ) about the object's `axis`, from the stage's start: `rate` (eq. 52: ϑ = rate τ)
+    or, with `omega`, eq. 53: ϑ = amplitude (1 − cos(ω τ)). Angles in rad."""
 
     kind: Literal["rotation"] = "rotation"
     axis: Axis = "x"
     rate: float = 0.0  # rad/s
-    offset: float = 0.0  # rad
     amplitude: float = 0.0  # rad
     omega: float = Field(default=0.0, ge=0.0)  # rad/s
 

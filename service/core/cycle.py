@@ -12,22 +12,18 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from forceplan.service.config import ExperimentConfig
-from forceplan.service.core.actuation import ArmActuator
-from forceplan.service.core.kinematics import ArmKinematics
+from forceplan.service.core.arm import make_arm_parts
 from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.phases import Holding, Retract, SurfaceTask
 from forceplan.service.core.robot import ArmTarget, FloatArray, RobotMode, RobotState
-from forceplan.service.core.sensing import ArmSensing, ArmState
-from forceplan.service.core.supervisor import IN_CONTACT, State, Supervisor
-from forceplan.service.core.wrench import ToolLoad, WrenchProcessor
+from forceplan.service.core.sensing import ArmState
+from forceplan.service.core.supervisor import IN_CONTACT, State
 
 log = logging.getLogger("forceplan.cycle")
 
@@ -70,22 +66,14 @@ class ArmCycle:
     """One arm: sensing, its task's phases with the PI law, actuation, and safety."""
 
     def __init__(self, config: ExperimentConfig, arm: str) -> None:
-        arm_config = config.cell.arm(arm)
-        tool = config.cell.tool
         self.name = arm
         self.config = config
-        self.counters: Counter[str] = Counter()
-        base = pin.SE3(pin.rpy.rpyToMatrix(*arm_config.base_rpy), np.array(arm_config.base_xyz))
-        tcp = pin.SE3(pin.rpy.rpyToMatrix(*tool.tcp_rpy), np.array(tool.tcp_xyz))
-        self.kinematics = ArmKinematics(config.urdf_path, base=base, tcp=tcp)
-        wrench = WrenchProcessor(
-            ToolLoad(mass=tool.mass, com=np.array(tool.com_xyz, dtype=float)),
-            cutoff_hz=config.controller.wrench_cutoff_hz,
-        )
-        self.sensing = ArmSensing(
-            self.kinematics, tcp.translation.copy(), tcp.rotation.copy(), wrench, self.counters, arm
-        )
-        self.supervisor = Supervisor(arm, config.safety)
+        parts = make_arm_parts(config, arm)
+        self.counters = parts.counters
+        self.kinematics = parts.kinematics
+        self.sensing = parts.sensing
+        self.supervisor = parts.supervisor
+        self.actuator = parts.actuator
         controller = config.controller
         self.divider = controller.divider
         self.law = ForceLaw(
@@ -93,13 +81,6 @@ class ArmCycle:
             controller.gain_vector("ki"),
             np.array(controller.force_axes, dtype=float),
             config.safety.max_correction,
-        )
-        self.actuator = ArmActuator(
-            self.kinematics,
-            self.supervisor,
-            config.safety,
-            controller.speed_feedforward,
-            self.counters,
         )
         self.task = SurfaceTask(arm, config, self.law, self.sensing, self.actuator, self.supervisor)
         self.epoch: int | None = None
@@ -127,6 +108,10 @@ class ArmCycle:
     @property
     def task_time(self) -> float:
         return self.task.task_time(self.last_t)
+
+    @property
+    def paused(self) -> bool:
+        return self.task.paused
 
     # -- the step -------------------------------------------------------------------------------
 

@@ -49,7 +49,7 @@ class CellControl:
                 name: {
                     "state": str(arm.state),
                     "fault": arm.supervisor.fault_reason,
-                    "paused": arm.task.paused,
+                    "paused": arm.paused,
                     "normal_force": arm.normal_force,
                     "task_time": arm.task_time,
                     "counters": dict(arm.counters),
