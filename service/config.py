@@ -163,6 +163,10 @@ class SafetyConfig(FileModel):
     # Setpoints (task profiles, set-force) stay this far below max_force.
     setpoint_margin: float = Field(default=5.0, ge=0.0)  # N
     max_force_noise: float = Field(default=0.5, gt=0.0)  # N std at rest before the descent
+    # Two arms holding an object: the grasp force is kept between a slip limit (from friction
+    # and the object's weight: m g / (2 μ) and a margin) and a crush limit; outside ⇒ fault.
+    min_grasp_force: float = Field(default=0.0, ge=0.0)  # N
+    max_grasp_force: float = Field(default=60.0, gt=0.0)  # N
     max_correction: float = Field(default=0.005, gt=0.0)  # m, |x_f| (anti-windup bound)
     max_reference_step: float = Field(default=0.002, gt=0.0)  # m per outer step
     max_reference_speed: float = Field(default=0.1, gt=0.0)  # m/s

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,6 +54,7 @@ class StepRecord:
     f_d: FloatArray
     e_f: FloatArray
     x_f: FloatArray
+    extra: dict[str, float] = field(default_factory=dict)  # named scalars of a task
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -244,6 +245,14 @@ class CellController:
     @property
     def resting(self) -> bool:
         return all(arm.state in RESTING for arm in self.arms.values())
+
+    def request_stop(self) -> None:
+        """Shutdown: every arm in contact retracts, then the cell holds."""
+        for arm in self.arms.values():
+            arm.request_stop()
+
+    def object_records(self) -> dict[str, StepRecord]:
+        return {}  # independent arms: no object
 
     # -- commands: each is checked first and changes nothing when refused ---------------------
 

@@ -1,6 +1,6 @@
 """The daemon's command surface (`ControlApi`): operator commands on a running cell.
 
-Commands are checked by the control core (`CellController`) and change nothing when refused.
+Commands are checked by the control core (`service.core.cell`) and change nothing when refused.
 Accepted commands that alter a run (pause, resume, set-force, load-task, start, stop, tare)
 are logged and handed to `on_event` for the recording; refusals are logged, rate-limited.
 Authority stays with the daemon: a loaded task brings its own `[task]` and `[controller]`
@@ -18,7 +18,8 @@ from pydantic import ValidationError
 
 from forceplan.adapters.cellfile import CellConfig, ConfigError, FileModel, parse_toml, validate
 from forceplan.service.config import ExperimentConfig, SafetyConfig
-from forceplan.service.core.cycle import CellController, CommandRefused
+from forceplan.service.core.cell import Cell, make_cell
+from forceplan.service.core.cycle import CommandRefused
 from forceplan.service.core.supervisor import State
 
 log = logging.getLogger("forceplan.control")
@@ -33,7 +34,7 @@ class CellControl:
 
     def __init__(self, config: ExperimentConfig, on_event: EventSink, drops: DropsSource) -> None:
         self.config = config
-        self.cell = CellController(config)
+        self.cell: Cell = make_cell(config)
         self.cycles = 0
         self._on_event = on_event
         self._drops = drops
@@ -85,7 +86,7 @@ class CellControl:
             if arm.state not in (State.IDLE, State.DONE):
                 raise CommandRefused(f"{name} is {arm.state}: load a task when idle")
         config = self._merged(toml_text)
-        self.cell = CellController(config)  # fresh arms hold where the robot is
+        self.cell = make_cell(config)  # fresh arms hold where the robot is
         self.config = config
 
     def _merged(self, toml_text: str) -> ExperimentConfig:

@@ -3,7 +3,7 @@
 The robot is the clock: a step runs when every arm's state for the cycle has arrived. The
 daemon owns the links, the recorder, signals and shutdown; operator commands go through its
 `control` (`service.runtime.control.CellControl`), the control itself is the core's
-`CellController`.
+`Cell` (service.core.cell).
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ from pathlib import Path
 from forceplan.adapters.cellfile import validate
 from forceplan.service.analysis.telemetry import CycleRecord, Recorder
 from forceplan.service.config import ControllerConfig, ExperimentConfig
-from forceplan.service.core.cycle import ArmStep, CellController, StepRecord
+from forceplan.service.core.cell import Cell
+from forceplan.service.core.cycle import ArmStep, StepRecord
 from forceplan.service.core.robot import RobotState
 from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.control import CellControl
@@ -82,7 +83,7 @@ class Daemon:
         return self.control.config
 
     @property
-    def cell(self) -> CellController:
+    def cell(self) -> Cell:
         return self.control.cell
 
     def _make_links(self, config: ExperimentConfig) -> dict[str, RobotLink]:
@@ -218,6 +219,8 @@ class Daemon:
             latency = time.perf_counter() - min(arrivals, default=received)
             for name, step in steps.items():
                 recorder.write_cycle(_record(name, step.record, latency))
+            for name, record in self.cell.object_records().items():
+                recorder.write_cycle(_record(name, record, latency))
                 for listener in self.listeners:
                     listener(name, step.record)
             self._record_transitions(recorder)
@@ -255,8 +258,7 @@ class Daemon:
     def _begin_shutdown(self) -> None:
         log.info("shutdown requested: retracting any arm in contact, then holding")
         self._shutting_down = True
-        for arm in self.cell.arms.values():
-            arm.request_stop()
+        self.cell.request_stop()
 
     def _finished(self, steps: dict[str, ArmStep]) -> bool:
         resting = self.cell.resting
@@ -300,6 +302,7 @@ def _record(arm: str, out: StepRecord, latency: float) -> CycleRecord:
         x_f=out.x_f.tolist(),
         outer=out.outer,
         latency_s=latency,
+        extra=out.extra,
     )
 
 

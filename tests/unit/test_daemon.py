@@ -12,6 +12,7 @@ import pytest
 
 from forceplan.service.analysis.telemetry import read_recording
 from forceplan.service.config import ExperimentConfig
+from forceplan.service.core.cycle import ArmCycle
 from forceplan.service.core.robot import ArmTarget, LinkEvent, RobotState
 from forceplan.service.core.supervisor import State
 from forceplan.service.remote.control_api import CommandRejected
@@ -69,6 +70,12 @@ class MemoryLink:
         return None
 
 
+def _arm(daemon: Daemon) -> ArmCycle:
+    arm = daemon.cell.arms["rob1"]
+    assert isinstance(arm, ArmCycle)
+    return arm
+
+
 def _daemon(
     config: ExperimentConfig, tmp_path: Path, **options: object
 ) -> tuple[Daemon, MemoryLink]:
@@ -104,20 +111,20 @@ def test_pose_mode_streams_pose_targets(tmp_path: Path) -> None:
     )
     assert asyncio.run(daemon.run()) == 0
     assert link.pose_targets > 0 and link.joint_targets == 0
-    assert daemon.cell.arms["rob1"].state is State.DONE
+    assert _arm(daemon).state is State.DONE
 
 
 def test_outer_rate_from_the_command_line_is_validated(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="must divide"):
         _daemon(_config(), tmp_path, outer_rate_hz=30.0)
     daemon, _ = _daemon(_config(), tmp_path, outer_rate_hz=250.0)
-    assert daemon.cell.arms["rob1"].divider == 1
+    assert _arm(daemon).divider == 1
 
 
 def test_refused_commands_name_the_reason_and_change_nothing(tmp_path: Path) -> None:
     daemon, _ = _daemon(_config(), tmp_path)
     control = daemon.control
-    arm = daemon.cell.arms["rob1"]
+    arm = _arm(daemon)
     # The exp1 limit is 40 N with a 5 N margin; the contact threshold is 0.5 N.
     for newtons in (100.0, 40.0, 35.1, math.nan, math.inf, -1.0, -0.0, 1e-300, 0.5):
         with pytest.raises(CommandRejected, match="force setpoint"):
@@ -164,6 +171,6 @@ def test_a_loaded_task_cannot_lift_the_limits_and_never_starts_by_itself(tmp_pat
 
 def test_tare_is_refused_in_contact(tmp_path: Path) -> None:
     daemon, _ = _daemon(_config(), tmp_path)
-    daemon.cell.arms["rob1"].supervisor.go(State.TRACK, "test", 0.0)
+    _arm(daemon).supervisor.go(State.TRACK, "test", 0.0)
     with pytest.raises(CommandRejected, match="contact"):
         daemon.control.tare()
