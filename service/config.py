@@ -270,6 +270,8 @@ def check_cooperative_task(
     names = [arm.name for arm in cell.arms]
     if any(arm not in names for arm in task.arms) or task.arms[0] == task.arms[1]:
         raise ValueError(f"task.arms {list(task.arms)} must be two of the cell's arms {names}")
+    if cell.object is None:
+        raise ValueError("cell.object is required: a cooperative task holds an object")
     high = safety.max_force - safety.setpoint_margin
     schedule = ForceSchedule([stage.grasp_force for stage in task.stages])
     times = np.linspace(0.0, task.duration, max(2, int(task.duration * 100) + 1))

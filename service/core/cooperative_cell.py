@@ -101,12 +101,15 @@ class CooperativeCell:
         self.arms = {name: CoopArm(make_arm_parts(config, name)) for name in names}
         for arm in self.arms.values():
             arm.parts.sensing.R_task = np.eye(3)  # forces in the world frame
-        obj = config.cell.object  # type: ignore[attr-defined]
+        obj = config.cell.object
+        if obj is None:
+            raise ValueError("a cooperative task needs [cell.object]")
         self.object_rotation = np.asarray(pin.rpy.rpyToMatrix(*obj.rpy))
         self.object_centre = np.array(obj.xyz, dtype=float)
         axis = AXES[self.task.grasp.axis]
         self.grasp_axis_object = np.eye(3)[axis]
-        half = obj.diameter / 2.0 if obj.kind == "sphere" else obj.size[axis] / 2.0
+        size = obj.size or (obj.diameter or 0.0,) * 3
+        half = size[axis] / 2.0
         self.half_width = float(half)
         controller = config.controller
         self.divider = controller.divider
