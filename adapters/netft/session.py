@@ -10,8 +10,9 @@ Sequence tracking, per record, with ``d = (rdt_sequence - newest) mod 2**32``:
 - ``d == 0``: a duplicate (dropped, ``drops["duplicate"]``);
 - ``0 < d < 2**31``: accepted; ``d - 1`` records were lost (``stats["rdt_lost"]``);
 - backwards by at most ``reorder_window``: reordered (dropped, ``drops["reordered"]``: the
-  newest wins); further back, or ``rdt_sequence == 1``: a new stream (the box restarts its
-  count at each start request; ``stats["stream_restarts"]``).
+  newest wins); further back, or ``rdt_sequence == 1``, or any step back after a start request
+  sent since the newest record: a new stream (the box restarts its count at each start
+  request; ``stats["stream_restarts"]``).
 
 The box's own sample counter ``ft_sequence`` is tracked apart: gaps are samples the box took
 but did not send (``stats["ft_skipped"]``), a value repeated over ``frozen_records``
@@ -204,7 +205,8 @@ class NetFtSession:
                 return False
             if d >= _HALF:
                 back = _U32 - d
-                if back <= self.config.reorder_window and r.rdt_sequence != 1:
+                asked = self._requested_at is not None and self._requested_at > self._newest_at
+                if back <= self.config.reorder_window and r.rdt_sequence != 1 and not asked:
                     self._drop("reordered", f"rdt_sequence {r.rdt_sequence} < {self._rdt}")
                     return False
                 self.stats["stream_restarts"] += 1

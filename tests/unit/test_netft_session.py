@@ -168,3 +168,16 @@ def test_ft_backward_resets_the_clock_without_a_false_delay() -> None:
     smp = s.take(0.129)
     assert s.stats["ft_backward"] == 1
     assert smp is not None and smp.healthy and np.isfinite(smp.lateness_s)
+
+
+def test_small_step_back_after_a_start_request_is_the_new_stream() -> None:
+    s = NetFtSession(SessionConfig(silence_s=0.05, reorder_window=64))
+    s.start(0.0)
+    for k in range(1, 101):
+        s.receive_datagram(rec(k), 0.001 * k)
+    assert s.poll(0.2) is not None  # silent: start again; the box counts from 1 again
+    s.receive_datagram(rec(40, ft=200), 0.25)  # its first records were lost
+    s.receive_datagram(rec(41, ft=201), 0.251)
+    assert s.stats["stream_restarts"] == 1 and not s.drops
+    s.receive_datagram(rec(39, ft=199), 0.252)  # a real reorder again
+    assert s.drops["reordered"] == 1
