@@ -63,7 +63,11 @@ class Arm:
         self.dt = 1.0 / sim.physics_hz
         self.drive = drive or DriveParams()
         self.base = pin.SE3(rpy_to_matrix(arm_cfg.base_rpy), np.array(arm_cfg.base_xyz))
-        model = build_model(urdf, cell.tool, self.base.rotation)
+        tool = cell.tool
+        if sim.tool_truth is not None:  # hook (issue 13): the real tool is not the nominal one
+            tool = tool.model_copy(update=sim.tool_truth.model_dump(exclude_none=True))
+        self.tool = tool
+        model = build_model(urdf, tool, self.base.rotation)
         self.model = model
         self.plant = Plant(model, self.drive, self.dt, np.array(sim_arm.initial_joints))
         self.kernel = ControllerKernel()
@@ -118,7 +122,6 @@ class Arm:
                 cell.tool.tip_radius,
             )
         self.sensor = FtSensor(sim.ft, self.dt, rng)
-        tool = cell.tool
         r_tcp = rpy_to_matrix(tool.tcp_rpy)
         self._tcp_xyz = np.array(tool.tcp_xyz)
         self._z_tool_local = r_tcp[:, 2].copy()
@@ -230,7 +233,7 @@ class Arm:
         to_frame = self._base_to_frame
         pin.forwardKinematics(m, d, q)
         tcp_b = pin.updateFramePlacement(m, d, self.fid_tcp)
-        weight = self._gw @ (tcp_b.rotation.T @ self._mg)  # tool weight seen by the sensor
+        weight = self._weight(tcp_b.rotation)
         tcp = to_frame * tcp_b
         pin.forwardKinematics(m, d, q_sp)
         plan = to_frame * pin.updateFramePlacement(m, d, self.fid_tcp)
@@ -249,6 +252,24 @@ class Arm:
             collision=self.collision,
             converged=conv,
         )
+
+    def _weight(self, r_base_tcp: F64) -> F64:
+        """The tool's weight as the sensor sees it (tool0 frame), TCP orientation given."""
+        out: F64 = self._gw @ (r_base_tcp.T @ self._mg)
+        return out
+
+    def tool_weight(self) -> F64:
+        """The tool's weight seen by the sensor at the current pose (tool0 frame)."""
+        m, d = self.model, self.plant.data
+        pin.forwardKinematics(m, d, self.plant.q)
+        return self._weight(pin.updateFramePlacement(m, d, self.fid_tcp).rotation)
+
+    def r_world_tool0(self) -> F64:
+        """The flange's (sensor's) orientation in the world, now."""
+        m, d = self.model, self.plant.data
+        pin.forwardKinematics(m, d, self.plant.q)
+        r: F64 = self.base.rotation @ pin.updateFramePlacement(m, d, self.fid0).rotation
+        return r
 
     def tcp_world(self) -> pin.SE3:
         m, d = self.model, self.plant.data

@@ -14,6 +14,7 @@ import sys
 
 from forceplan.sim_robot.cell import Cell
 from forceplan.sim_robot.config import ConfigError, load_config
+from forceplan.sim_robot.netft_server import NetFtServer
 from forceplan.sim_robot.runner import Stopper, run
 from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
 
@@ -53,8 +54,14 @@ def main(argv: list[str] | None = None) -> int:
         sensors = [Endpoint(cfg.sim.sensor_host, a.egm_port) for a in cfg.cell.arms]
     cell = Cell(cfg, str(urdf), seed=args.seed)
     try:
+        boxes = NetFtServer(cell, seed=args.seed)  # the arms' Net F/T boxes, if any enabled
+    except (ConfigError, OSError) as exc:
+        print(f"sim_robot: {exc}", file=sys.stderr)
+        return 2
+    try:
         transport = open_transport(args.transport, cfg, sensors)
     except (TransportError, OSError) as exc:
+        boxes.close()
         print(f"sim_robot: {exc}", file=sys.stderr)
         return 2
     stopper = Stopper()
@@ -66,16 +73,22 @@ def main(argv: list[str] | None = None) -> int:
             f" cycle {cfg.sim.cycle_ms} ms,"
             f" physics {cfg.sim.physics_hz} Hz, {mode}, seed {seed}, transport {args.transport}"
         )
-        for line in transport.describe():
+        for line in [*transport.describe(), *boxes.describe()]:
             print(f"sim_robot: {line}")
         print("READY", flush=True)
         stats = run(
-            cell, transport, lockstep=args.lockstep, duration_s=args.duration, stopper=stopper
+            cell,
+            transport,
+            lockstep=args.lockstep,
+            duration_s=args.duration,
+            stopper=stopper,
+            on_cycle=boxes.after_cycle if boxes.boxes else None,
         )
     finally:
         stopper.close()
-        drops = dict(transport.drops)
+        drops = dict(transport.drops + boxes.drops)
         transport.close()
+        boxes.close()
     rej = {a.name: a.motion.rejected for a in cell.arms if a.motion.rejected}
     print(
         f"sim_robot: stopped after {stats.cycles} cycles ({cell.t:.3f} s simulated,"

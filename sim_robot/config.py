@@ -14,6 +14,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from forceplan.sim_robot.netft_config import NetFtArmConfig, ToolTruthConfig
+
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 
@@ -144,6 +146,10 @@ class SimConfig(_Strict):
     contact: ContactConfig = Field(default_factory=ContactConfig)
     supervision: SupervisionConfig = Field(default_factory=SupervisionConfig)
     arms: list[SimArmConfig] = Field(min_length=1)
+    # ---- hook (issue 13): the sim's Net F/T boxes per arm name, and the tool it really
+    # carries; both optional, models in sim_robot/netft_config.py.
+    netft: dict[str, NetFtArmConfig] = Field(default_factory=dict)
+    tool_truth: ToolTruthConfig | None = None
 
     @field_validator("cycle_ms")
     @classmethod

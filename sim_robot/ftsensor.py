@@ -42,6 +42,8 @@ class FtSensor:
         self._rng = rng
         self._mats: dict[int, tuple[F64, F64]] = {}
         self.reading = self._bias.copy()
+        self.keep_steps = False  # the Net F/T box reads every step's output (`take_steps`)
+        self._steps: list[F64] = []
 
     def sample(self, wrench: F64) -> None:
         """Feed the true wrench (tool0 frame) of this step."""
@@ -72,9 +74,19 @@ class FtSensor:
         p, bm = self._filter_mats(n)
         ys = p * self._y + bm @ x
         self._y[:] = ys[-1]
+        if self.keep_steps:  # step j's output is the filtered sample `delay` steps before it
+            self._steps.append(np.vstack([self._hist, ys])[1 : n + 1])
         keep = self._delay + 1
         self._hist = ys[-keep:] if n >= keep else np.vstack([self._hist, ys])[-keep:]
         self._n = 0
+
+    def take_steps(self) -> F64:
+        """The filtered, delayed contact wrench of each physics step since the last call,
+        oldest first, (n, 6), without weight, bias or noise (`keep_steps` must be on)."""
+        self._flush()
+        out = np.vstack(self._steps) if self._steps else np.zeros((0, 6))
+        self._steps = []
+        return out
 
     def read(self, weight: F64) -> F64:
         """The reading now: the filtered contact sample from `delay` steps ago, plus the tool's

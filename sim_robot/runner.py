@@ -17,6 +17,7 @@ import select
 import signal
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import FrameType
 
@@ -81,7 +82,10 @@ def run(
     lockstep: bool,
     duration_s: float | None,
     stopper: Stopper | None = None,
+    on_cycle: Callable[[], None] | None = None,
 ) -> RunStats:
+    """`on_cycle` (hook, issue 13: the Net F/T boxes) runs after each cycle's physics and
+    before its feedback is sent."""
     stats = RunStats()
     n = len(cell.arms)
     fds = transport.fileno_list()
@@ -140,6 +144,8 @@ def run(
                 cell.accept(i, cmd)
         for i in cell.step_cycle():
             transport.restart(i)
+        if on_cycle is not None:
+            on_cycle()
         for i in range(n):
             transport.send(i, cell.feedback(i), cell.t, utilization)
         busy = time.monotonic() - busy0

@@ -20,6 +20,7 @@ Behaviour chosen where the public facts are silent (``/work/shared/NETFT.md``):
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -70,7 +71,8 @@ class RdtBox:
         self.rdt_sequence = 0
         self.ft_sequence = 0
         self.latched = 0
-        self._bias = np.zeros(6)  # counts
+        self._per_si = 1.0 / calibration.scale  # counts per SI unit
+        self._bias = np.zeros(6)  # counts (integers in floats: exact below 2**53)
         self._raw = np.zeros(6)  # the last sample's unbiased counts
         self._last: RdtRecord | None = None
         self._last_exact = np.zeros(6)
@@ -106,37 +108,52 @@ class RdtBox:
     def sample(
         self, wrench: ArrayLike, status: int = 0, *, frozen: bool = False
     ) -> tuple[BoxSample, list[tuple[bytes, Address]]]:
-        """One internal sample (SI, sensor frame). ``frozen``: the box's sampling is stuck,
-        the record repeats the previous ``ft_sequence`` and values. Returns what was encoded
-        and the datagrams to send now."""
-        if frozen and self._last is not None:
-            counts, status = self._last.counts, self._last.status | status
-            exact = self._last_exact
-        else:
-            w = np.asarray(wrench, dtype=np.float64)
-            self.ft_sequence = (self.ft_sequence + 1) % _U32
-            counts, saturated = self._counts(w)
-            exact = w - self._bias * self._scale
-            if saturated:
-                self.latched |= STATUS_SATURATED
-            status |= self.latched
-        rec = RdtRecord(0, self.ft_sequence, status, counts)
-        out: list[tuple[bytes, Address]] = []
-        if self.peer is not None:
-            self.rdt_sequence = self.rdt_sequence % _U32 + 1
-            rec = RdtRecord(self.rdt_sequence, rec.ft_sequence, status, counts)
-            self._queue(rec, out)
-        self._last, self._last_exact = rec, exact
-        return BoxSample(exact, rec), out
+        """One internal sample (SI, sensor frame); see :meth:`sample_block`."""
+        samples, out = self.sample_block(np.reshape(wrench, (1, 6)), [status], [frozen])
+        return samples[0], out
 
-    def _counts(self, w: FloatArray) -> tuple[tuple[int, int, int, int, int, int], bool]:
-        if w.shape != (6,) or not np.isfinite(w).all():
-            raise ValueError(f"wrench must be 6 finite values, got {w!r}")
-        self._raw = np.rint(w / self._scale)
-        raw = self._raw - self._bias
-        c = np.clip(raw, I32_MIN, I32_MAX)
-        fx, fy, fz, tx, ty, tz = (int(v) for v in c)
-        return (fx, fy, fz, tx, ty, tz), bool((c != raw).any())
+    def sample_block(
+        self,
+        wrenches: ArrayLike,
+        status: Sequence[int] | None = None,
+        frozen: Sequence[bool] | None = None,
+    ) -> tuple[list[BoxSample], list[tuple[bytes, Address]]]:
+        """``n`` internal samples, oldest first: an (n, 6) array, SI, sensor frame, with
+        each one's status bits and ``frozen`` flag (the box's sampling is stuck: the record
+        repeats the previous ``ft_sequence`` and values). Returns what was encoded and the
+        datagrams to send now. Raises ValueError for a bad shape or non-finite values."""
+        w = np.asarray(wrenches, dtype=np.float64)
+        if w.ndim != 2 or w.shape[1] != 6 or not np.isfinite(w).all():
+            raise ValueError(f"wrenches must be finite (n, 6) values, got {w!r}")
+        raw = np.rint(w * self._per_si)
+        biased = raw - self._bias
+        clipped = np.minimum(np.maximum(biased, I32_MIN), I32_MAX)
+        saturated = (clipped != biased).any(axis=1).tolist()
+        counts_rows = clipped.astype(np.int64).tolist()
+        exact_rows = w - self._bias * self._scale
+        samples: list[BoxSample] = []
+        out: list[tuple[bytes, Address]] = []
+        for i, row in enumerate(counts_rows):
+            st = status[i] if status else 0
+            if frozen and frozen[i] and self._last is not None:
+                counts, st, exact = self._last.counts, self._last.status | st, self._last_exact
+            else:
+                self.ft_sequence = (self.ft_sequence + 1) % _U32
+                counts, exact = (row[0], row[1], row[2], row[3], row[4], row[5]), exact_rows[i]
+                if saturated[i]:
+                    self.latched |= STATUS_SATURATED
+                st |= self.latched
+            if self.peer is not None:
+                self.rdt_sequence = self.rdt_sequence % _U32 + 1
+                rec = RdtRecord(self.rdt_sequence, self.ft_sequence, st, counts)
+                self._queue(rec, out)
+            else:
+                rec = RdtRecord(0, self.ft_sequence, st, counts)
+            self._last, self._last_exact = rec, exact
+            samples.append(BoxSample(exact, rec))
+        if len(raw):
+            self._raw = raw[-1]
+        return samples, out
 
     def _queue(self, rec: RdtRecord, out: list[tuple[bytes, Address]]) -> None:
         peer = self.peer

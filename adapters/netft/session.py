@@ -20,7 +20,8 @@ consecutive records means the box's sampling is stuck (problem "frozen"), a back
 (``stats["ft_backward"]``) a reboot. It is also the box's clock: sample ``k`` was taken at
 ``k / sample_rate_hz`` box seconds, so ``now - k / rate`` is constant while delivery is timely;
 its running minimum (allowed to creep up by ``drift`` s/s) is the fastest delivery seen, and
-the excess over it is the newest sample's lateness (problem "delayed").
+the excess over it is the newest sample's lateness (problem "delayed"). A repeat (stuck
+sampling) or a reboot breaks that relation: the minimum starts again after one.
 
 Malformed datagrams never raise: they are dropped and counted by the codec's reason.
 """
@@ -230,6 +231,8 @@ class NetFtSession:
                 self._repeats += 1
                 self.stats["ft_repeats"] += 1
             elif d < _HALF:
+                if self._repeats:  # sampling was stuck: the box's clock lost that time
+                    self._floor = None
                 self._repeats = 0
                 self._ft_clock += d
                 if d > 1:

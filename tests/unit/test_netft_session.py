@@ -181,3 +181,19 @@ def test_small_step_back_after_a_start_request_is_the_new_stream() -> None:
     assert s.stats["stream_restarts"] == 1 and not s.drops
     s.receive_datagram(rec(39, ft=199), 0.252)  # a real reorder again
     assert s.drops["reordered"] == 1
+
+
+def test_a_stuck_then_resumed_box_is_not_taken_for_a_late_one() -> None:
+    s = session(sample_rate_hz=1000.0, frozen_records=3)
+    for k in range(1, 101):
+        s.receive_datagram(rec(k, ft=k), 0.001 * k)
+        s.take(0.001 * k)
+    for k in range(101, 201):  # stuck for 100 ms: ft stays at 100
+        s.receive_datagram(rec(k, ft=100), 0.001 * k)
+    smp = s.take(0.2)
+    assert smp is not None and smp.problem is not None and smp.problem.startswith("frozen")
+    for k in range(201, 260):  # resumes from 101: its clock is 100 ms behind from now on
+        s.receive_datagram(rec(k, ft=k - 100), 0.001 * k)
+        smp = s.take(0.001 * k)
+    assert smp is not None
+    assert smp.healthy, smp.problem
