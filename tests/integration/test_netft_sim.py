@@ -19,8 +19,10 @@ from pynetft import Client, ForceUnit, TorqueUnit
 from pynetft import Config as PyConfig
 
 from forceplan.adapters.netft import NetFtSource, SessionConfig, WrenchSample
+from forceplan.sim_robot.config import ConfigError
+from forceplan.sim_robot.netft_server import NetFtServer
 from forceplan.sim_robot.probe import EgmProbe, spawn_sim
-from forceplan.sim_robot.scenarios import write_config
+from forceplan.sim_robot.scenarios import make_cell, write_config
 from tests.integration.netft_sim import SimThread, netft_overrides
 
 pytestmark = pytest.mark.integration
@@ -194,3 +196,37 @@ def test_box_answers_the_request_source_and_stops() -> None:
             s.recvfrom(1024)
     assert [g[0] for g in got] == list(range(1, 26))
     assert sim.box.box.requests["start_realtime"] == 1
+
+
+def test_server_refuses_an_unknown_arm_and_a_rate_above_physics() -> None:
+    with pytest.raises(ConfigError, match="no arm named"):
+        NetFtServer(make_cell({"sim": {"netft": {"robX": {"port": 0}}}}))
+    with pytest.raises(ConfigError, match="above the physics rate"):
+        NetFtServer(make_cell(netft_overrides(rate_hz=2000)))
+
+
+def test_disabled_or_absent_box_serves_nothing() -> None:
+    assert NetFtServer(make_cell()).boxes == []
+    assert NetFtServer(make_cell(netft_overrides(enabled=False))).boxes == []
+
+
+def test_the_box_leaves_the_egm_reading_unchanged_and_samples_rate_per_cycle() -> None:
+    plain, served = make_cell(), make_cell(netft_overrides(rate_hz=500))
+    server = NetFtServer(served)
+    try:
+        for _ in range(50):
+            plain.step_cycle()
+            served.step_cycle()
+            server.after_cycle()
+            np.testing.assert_array_equal(
+                plain.feedback(0).measured_force, served.feedback(0).measured_force
+            )
+        b = server.box("rob1")
+        assert b.box.ft_sequence == 50 * 2  # 500 Hz × 4 ms
+        # nobody asked: the box sampled (truth kept) and sent nothing
+        assert b.sent == 0 and len(b.truth) == 100
+        last = b.truth[-1][1]
+        egm = served.feedback(0).measured_force
+        assert np.abs(last - egm).max() < 0.5  # same sensor model, independent noise
+    finally:
+        server.close()
