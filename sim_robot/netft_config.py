@@ -23,15 +23,12 @@ F/T sensor then use the true ones.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+from forceplan.adapters.cellfile import FileModel as _Strict
+from forceplan.adapters.cellfile import Vec3
 
 
 class NetFtFault(_Strict):
@@ -67,7 +64,7 @@ class NetFtArmConfig(_Strict):
 class ToolTruthConfig(_Strict):
     """The tool the sim really carries; unset fields are the nominal `[cell.tool]` ones."""
 
-    mass: float | None = Field(default=None, ge=0.0)  # kg
+    mass: float | None = Field(default=None, ge=0.0, le=50.0)  # kg
     com_xyz: Vec3 | None = None  # m, in tool0
 
     @model_validator(mode="after")

@@ -23,10 +23,11 @@ from collections import Counter, deque
 import numpy as np
 from numpy.typing import NDArray
 
+from forceplan.adapters.cellfile import ConfigError
 from forceplan.adapters.netft import Calibration, RdtBox
 from forceplan.sim_robot.arm import Arm
 from forceplan.sim_robot.cell import Cell
-from forceplan.sim_robot.config import ConfigError, SimConfig
+from forceplan.sim_robot.config import SimConfig
 from forceplan.sim_robot.netft_config import NetFtArmConfig
 
 F64 = NDArray[np.float64]

@@ -18,8 +18,8 @@ from pynetft import Calibration as PyCalibration
 from pynetft import Client, ForceUnit, TorqueUnit
 from pynetft import Config as PyConfig
 
+from forceplan.adapters.cellfile import ConfigError
 from forceplan.adapters.netft import NetFtSource, SessionConfig, WrenchSample
-from forceplan.sim_robot.config import ConfigError
 from forceplan.sim_robot.netft_server import NetFtServer
 from forceplan.sim_robot.probe import EgmProbe, spawn_sim
 from forceplan.sim_robot.scenarios import make_cell, write_config

@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from forceplan.adapters.cellfile import ConfigError
 from forceplan.sim_robot.cell import Cell
-from forceplan.sim_robot.config import ConfigError
 from forceplan.sim_robot.scenarios import config
 
 
