@@ -22,6 +22,7 @@ from forceplan.adapters.cellfile import (
     read_text,
     validate,
 )
+from forceplan.sim_robot.netft_config import NetFtArmConfig, ToolTruthConfig
 
 # ------------------------------------------------------------------------------------ [sim]
 
@@ -97,6 +98,10 @@ class SimConfig(FileModel):
     contact: ContactConfig = Field(default_factory=ContactConfig)
     supervision: SupervisionConfig = Field(default_factory=SupervisionConfig)
     arms: tuple[SimArmConfig, ...] = Field(min_length=1)
+    # ---- hook (issue 13): the sim's Net F/T boxes per arm name, and the tool it really
+    # carries; both optional, models in sim_robot/netft_config.py.
+    netft: dict[str, NetFtArmConfig] = Field(default_factory=dict)
+    tool_truth: ToolTruthConfig | None = None
 
     @field_validator("cycle_ms")
     @classmethod
