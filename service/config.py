@@ -32,6 +32,20 @@ ROBOT_CYCLE_HZ = 250.0
 Gain = float | Vec3
 
 
+class NetFtSourceConfig(FileModel):
+    """An arm's F/T sensor read as an ATI Net F/T box over RDT (instead of EGM's measuredForce).
+    The sensor frame is the flange (tool0), as for the EGM source."""
+
+    kind: Literal["netft"] = "netft"
+    host: str = "127.0.0.1"
+    port: int = Field(default=49152, ge=1, le=65535)
+    counts_per_force: float = Field(default=1.0e6, gt=0.0)  # the box's cfgcpf
+    counts_per_torque: float = Field(default=1.0e6, gt=0.0)  # cfgcpt
+    rate_hz: float = Field(default=1000.0, ge=0.0)  # the box's output rate (0: unknown)
+    use: Literal["newest", "mean"] = "newest"  # or the mean of the samples since the last cycle
+    max_age: float = Field(default=0.05, gt=0.0)  # s: an older newest sample is stale
+
+
 class ControllerConfig(FileModel):
     """The outer force/motion loop (paper eq. 22–24). Gains in SI: m/N and m/(N·s).
 
@@ -48,6 +62,8 @@ class ControllerConfig(FileModel):
     speed_feedforward: bool = True
     wrench_cutoff_hz: float = Field(default=30.0, gt=0.0)
     zenoh_endpoints: tuple[str, ...] = ()
+    # Per arm: where its force comes from; an arm not named here uses EGM's measuredForce.
+    force_sources: dict[str, NetFtSourceConfig] = Field(default_factory=dict)
 
     @field_validator("outer_rate_hz")
     @classmethod
@@ -200,6 +216,14 @@ class ExperimentConfig(FileModel):
     safety: SafetyConfig = SafetyConfig()
     source: Path = Path(".")
     text: str = ""
+
+    @model_validator(mode="after")
+    def _force_sources_name_arms(self) -> ExperimentConfig:
+        names = {arm.name for arm in self.cell.arms}
+        unknown = sorted(set(self.controller.force_sources) - names)
+        if unknown:
+            raise ValueError(f"controller.force_sources: {unknown} are not arms of the cell")
+        return self
 
     @model_validator(mode="after")
     def _task_fits_the_cell(self) -> ExperimentConfig:

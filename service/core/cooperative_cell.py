@@ -223,7 +223,8 @@ class CooperativeCell:
         if s.mode is RobotMode.ERROR:
             return "robot reports an EGM (MCI) error"
         if s.force_age() > self.config.safety.force_timeout:
-            return "force signal lost or stale"
+            why = f" ({s.force_problem})" if s.force_problem else ""
+            return f"force signal lost or stale{why}"
         if abs(float(s.force @ s.R[:, 2])) > self.config.safety.max_force:
             return f"pad force above the {self.config.safety.max_force:g} N limit"
         return None

@@ -171,7 +171,8 @@ class ArmCycle:
             if exceeded:
                 self.task.fault(exceeded, s)
             elif s.force_age() > self.config.safety.force_timeout:
-                self.task.fault("force signal lost or stale", s)
+                why = f" ({s.force_problem})" if s.force_problem else ""
+                self.task.fault(f"force signal lost or stale{why}", s)
         if self.supervisor.state is State.FAULT:
             self.counters["faults"] += 1
 

@@ -38,6 +38,7 @@ class RobotState:
         motors_on: False when the robot reports its motors off (protective stop).
         mode: the robot's motion state.
         wrench_age: s between the F/T sample and this state (0 when the robot carries it).
+        wrench_problem: why there is no wrench, when its source says (e.g. a frozen stream).
     """
 
     t: float
@@ -47,6 +48,7 @@ class RobotState:
     motors_on: bool = True
     mode: RobotMode = RobotMode.RUNNING
     wrench_age: float = 0.0
+    wrench_problem: str | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)

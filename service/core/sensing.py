@@ -31,6 +31,7 @@ class ArmState:
         force: the force the tool applies, N, in the task frame (t1, t2, z); z is the
             contact normal into the surface, so a positive force[2] presses.
         force_t: robot time of the newest valid force sample (None: none yet).
+        force_problem: why the newest reading had no valid force, if its source said.
         motors_on, mode: the robot's own state.
     """
 
@@ -42,6 +43,7 @@ class ArmState:
     R_world_sensor: FloatArray
     force: FloatArray
     force_t: float | None
+    force_problem: str | None
     motors_on: bool
     mode: RobotMode
 
@@ -95,6 +97,7 @@ class ArmSensing:
             R_world_sensor=R_world_sensor,
             force=self._force.copy(),
             force_t=self._force_t,
+            force_problem=robot.wrench_problem,
             motors_on=robot.motors_on,
             mode=robot.mode,
         )

@@ -27,6 +27,7 @@ from forceplan.service.core.cycle import ArmStep, StepRecord
 from forceplan.service.core.robot import RobotState
 from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.control import CellControl
+from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
 
 log = logging.getLogger("forceplan.daemon")
@@ -69,6 +70,9 @@ class Daemon:
         self.options = options
         self.transport = options.transport or config.controller.transport
         self.links = self._make_links(config)
+        self.forces = {
+            arm: NetFtForce(source) for arm, source in config.controller.force_sources.items()
+        }
         self.control = CellControl(config, self._operator_event, self._link_drops)
         self.listeners: list[StateListener] = []
         self._stopping = asyncio.Event()
@@ -105,7 +109,10 @@ class Daemon:
         return links
 
     def _link_drops(self, arm: str) -> dict[str, int]:
-        return self.links[arm].drops()
+        drops = self.links[arm].drops()
+        if arm in self.forces:
+            drops.update(self.forces[arm].drops())
+        return drops
 
     def _operator_event(self, kind: str, detail: str) -> None:
         if self._recorder is not None:
@@ -136,6 +143,8 @@ class Daemon:
         try:
             for link in self.links.values():
                 await link.open()
+            for force in self.forces.values():
+                await force.open()
             with Recorder(self.recording_path, meta=meta) as recorder, self._remote(loop):
                 self._recorder = recorder
                 self._announce_ready()
@@ -150,10 +159,12 @@ class Daemon:
                     "%s: %d cycles; dropped %s; counted %s",
                     name,
                     self.control.cycles,
-                    link.drops() or "nothing",
+                    self._link_drops(name) or "nothing",
                     counters or "nothing",
                 )
                 await link.close()
+            for force in self.forces.values():
+                force.close()
         faulted = any(arm.state is State.FAULT for arm in self.cell.arms.values())
         return 1 if faulted else 0
 
@@ -212,6 +223,8 @@ class Daemon:
                 continue
             have_feedback = True
             self.control.cycles += 1
+            for name, force in self.forces.items():
+                states[name] = force.apply(states[name])
             steps = self.cell.step(states)
             for name, step in steps.items():
                 self.links[name].send(step.target)

@@ -186,3 +186,17 @@ def test_report_recomputes_the_table_from_the_recording(
         name: index["rmse"] for name, index in indexes.items()
     }
     assert (tmp_path / "exp1_force.png").stat().st_size > 1000
+
+
+@pytest.mark.timeout(600)
+def test_netft_force_source_gives_the_egm_figures(
+    egm_demo: tuple[Path, dict[str, dict[str, Any]]], tmp_path: Path
+) -> None:
+    """exp1 with rob1's force from the sim's Net F/T box (RDT on loopback) instead of EGM's
+    measuredForce: the same sensor model and seed, so the figures agree within 10 %."""
+    _, egm = egm_demo
+    netft = _demo(tmp_path / "run", "--config", str(CONFIGS / "exp1_rigid_circle_netft.toml"))
+    for error in ("e", "e_fz"):
+        assert netft[error]["rmse"] == pytest.approx(egm[error]["rmse"], rel=0.10), error
+    log = (tmp_path / "run" / "daemon.log").read_text()
+    assert "netft_records" not in log  # counted as data, not as drops
