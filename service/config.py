@@ -297,7 +297,9 @@ def check_cooperative_task(
     if cell.object is None:
         raise ValueError("cell.object is required: a cooperative task holds an object")
     high = safety.max_force - safety.setpoint_margin
-    schedule = ForceSchedule([stage.grasp_force for stage in task.stages])
+    schedule = ForceSchedule(
+        [stage.grasp_force.model_copy(update={"start": stage.start}) for stage in task.stages]
+    )
     times = np.linspace(0.0, task.duration, max(2, int(task.duration * 100) + 1))
     forces = np.array([schedule(float(t))[0] for t in times])
     if forces.max() > high or forces.min() < 0.0:

@@ -47,6 +47,7 @@ log = logging.getLogger("forceplan.cooperative")
 ZERO3 = np.zeros(3)
 RESTING = frozenset({State.IDLE, State.DONE, State.FAULT})
 SETTLE_S = 0.3
+FLIP_X = np.diag([1.0, -1.0, -1.0])  # a half turn about x (its own inverse)
 
 
 @dataclass(eq=False)
@@ -81,13 +82,15 @@ class CoopArm:
 
 @dataclass(eq=False)
 class Grasp:
-    """What the grasp fixed when both pads touched: the object's pose and the pads' relative
-    pose in the object frame (kept, corrected by the relative force law)."""
+    """What the grasp fixed when both pads touched: the pads' relative pose in their absolute
+    frame (kept, corrected by the relative force law), and the object frame in that absolute
+    frame (the object's axes name the task's directions; the pads' mean frame does not)."""
 
     t0: float
-    path: ObjectPath
+    path: ObjectPath  # the object's pose: its centre and its frame
     relative: Pose
-    rotation_0: FloatArray
+    object_in_absolute: FloatArray
+    rotation_0: FloatArray  # the object's frame at the grasp
 
 
 class CooperativeCell:
@@ -116,7 +119,12 @@ class CooperativeCell:
         gains = controller.gain_vector("kp"), controller.gain_vector("ki")
         self.relative_law = ForceLaw(*gains, np.ones(3), config.safety.max_correction)
         self.push_law = ForceLaw(*gains, np.zeros(3), config.safety.max_correction)
-        self.grasp_forces = ForceSchedule([stage.grasp_force for stage in self.task.stages])
+        self.grasp_forces = ForceSchedule(
+            [
+                stage.grasp_force.model_copy(update={"start": stage.start})
+                for stage in self.task.stages
+            ]
+        )
         self.phase = "idle"
         self.grasp: Grasp | None = None
         self.record: StepRecord | None = None
@@ -357,18 +365,26 @@ class CooperativeCell:
     # -- the object held ----------------------------------------------------------------------
 
     def _poses(self, sensed: Mapping[str, ArmState]) -> tuple[Pose, Pose]:
+        """Each pad's grasp frame: pad 1's TCP frame, and pad 2's turned π about its x, so both
+        z point from pad 1 to pad 2. Facing pads are then near the identity relative to each
+        other, far from eq. 41's singularity at ϑ_21 = π (where the half axis is undefined)."""
         first, second = self.task.arms
-        return Pose(sensed[first].x, sensed[first].R), Pose(sensed[second].x, sensed[second].R)
+        return (
+            Pose(sensed[first].x, sensed[first].R),
+            Pose(sensed[second].x, sensed[second].R @ FLIP_X),
+        )
 
     def _begin_hold(self, sensed: Mapping[str, ArmState]) -> None:
         pad_1, pad_2 = self._poses(sensed)
         absolute = absolute_pose(pad_1, pad_2)
         t = max(s.t for s in sensed.values())
+        object_in_absolute = absolute.rotation.T @ self.object_rotation
         self.grasp = Grasp(
             t0=t,
-            path=ObjectPath(self.task.stages, absolute.position, absolute.rotation),
+            path=ObjectPath(self.task.stages, absolute.position, self.object_rotation),
             relative=relative_in_absolute(pad_1, pad_2),
-            rotation_0=absolute.rotation,
+            object_in_absolute=object_in_absolute,
+            rotation_0=self.object_rotation,
         )
         self.relative_law.reset()
         self._paused_total, self._paused_at = 0.0, None
@@ -402,10 +418,15 @@ class CooperativeCell:
             return {}
         return self._object_references(sensed, tau, dt, measured)
 
+    def _object_rotation(self, sensed: Mapping[str, ArmState]) -> FloatArray:
+        assert self.grasp is not None
+        pads_frame = absolute_pose(*self._poses(sensed)).rotation
+        return pads_frame @ self.grasp.object_in_absolute
+
     def _object_forces(self, sensed: Mapping[str, ArmState]) -> dict[str, FloatArray]:
-        """Reactions on the pads in the object frame (measured absolute orientation)."""
+        """Reactions on the pads in the object frame (as the pads measure it now)."""
         first, second = self.task.arms
-        R_a = absolute_pose(*self._poses(sensed)).rotation
+        R_a = self._object_rotation(sensed)
         reaction_1 = np.concatenate((-sensed[first].force, ZERO3))
         reaction_2 = np.concatenate((-sensed[second].force, ZERO3))
         return {
@@ -447,14 +468,19 @@ class CooperativeCell:
             f_ad = axis * ForceSchedule([stage.push])(tau - stage.start)[0]
             x_fa = self.push_law.update(f_ad - measured["absolute"], dt) if dt > 0 else ZERO3
             position = position - sample.rotation @ x_fa
-        relative = Pose(self.grasp.relative.position - x_fr, self.grasp.relative.rotation)
-        nominal = arm_poses(Pose(sample.position, sample.rotation), self.grasp.relative)
-        commanded = arm_poses(Pose(position, sample.rotation), relative)
+        to_absolute = self.grasp.object_in_absolute
+        relative = Pose(
+            self.grasp.relative.position - to_absolute @ x_fr, self.grasp.relative.rotation
+        )
+        pads_frame = sample.rotation @ to_absolute.T  # the pads' absolute frame
+        nominal = arm_poses(Pose(sample.position, pads_frame), self.grasp.relative)
+        commanded = arm_poses(Pose(position, pads_frame), relative)
         velocity = ZERO3 if any(a.paused for a in self.arms.values()) else sample.velocity
         self.record = self._object_record(sensed, tau, sample, position, f_rd, measured, x_fr)
+        flips = (np.eye(3), FLIP_X)  # back from grasp frames to the pads' TCP frames
         return {
-            name: Reference(nom.position, cmd.position, cmd.rotation, velocity, ZERO3)
-            for name, nom, cmd in zip(self.task.arms, nominal, commanded, strict=True)
+            name: Reference(nom.position, cmd.position, cmd.rotation @ flip, velocity, ZERO3)
+            for name, nom, cmd, flip in zip(self.task.arms, nominal, commanded, flips, strict=True)
         }
 
     def _begin_release(self, sensed: Mapping[str, ArmState], t: float, reason: str) -> None:
@@ -534,20 +560,17 @@ class CooperativeCell:
     ) -> StepRecord:
         assert self.grasp is not None
         absolute = absolute_pose(*self._poses(sensed))
-        turn = pin.log3(self.grasp.rotation_0.T @ absolute.rotation)
+        turn = pin.log3(self.grasp.rotation_0.T @ self._object_rotation(sensed))
         turn_d = pin.log3(self.grasp.rotation_0.T @ sample.rotation)
         stage = self.grasp.path.stage(tau)
         push_d = 0.0
         if stage.push is not None:
             push_d = ForceSchedule([stage.push])(tau - stage.start)[0]
-        extra = {
-            "tau": tau,
-            "stage": float(self.grasp.path.stage_index(tau)),
-            "theta": float(turn[0]),
-            "theta_d": float(turn_d[0]),
-            "f_ax": float(measured["absolute"][0]),
-            "f_ax_d": push_d,
-        }
+        extra = {"tau": tau, "stage": float(self.grasp.path.stage_index(tau)), "f_push_d": push_d}
+        for i, axis in enumerate("xyz"):  # the object's turn since the grasp, about its axes
+            extra[f"theta_{axis}"] = float(turn[i])
+            extra[f"theta_{axis}_d"] = float(turn_d[i])
+            extra[f"f_a{axis}"] = float(measured["absolute"][i])
         return StepRecord(
             t=self._t(),
             state=State.TRACK,
