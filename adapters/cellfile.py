@@ -13,7 +13,7 @@ import ipaddress
 import math
 import tomllib
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -118,12 +118,86 @@ class SurfaceConfig(FileModel):
         return unit_vector(value)
 
 
+class ObjectConfig(FileModel):
+    """The grasped object as drawn (experiments 2 and 3): a box or a sphere, in the cell frame.
+
+    The object frame sits at the centre. A box's `size` runs along its own x, y, z; for the
+    insertion part x is the slot axis (its +x face leads into the fixed part) and z the grasp
+    axis. `inertia`: principal moments about the centre in the object frame; omitted, a solid
+    box or a thin spherical shell (a ball) of `mass`.
+    """
+
+    kind: Literal["box", "sphere"]
+    size: Vec3 | None = None  # m, box only
+    diameter: float | None = Field(default=None, gt=0.0, le=2.0)  # m, sphere only
+    mass: float = Field(gt=0.0, le=50.0)  # kg
+    inertia: Vec3 | None = None  # kg m²
+    xyz: Vec3  # m, nominal pose of the centre (at rest in the holder)
+    rpy: Vec3 = (0.0, 0.0, 0.0)  # rad
+
+    @model_validator(mode="after")
+    def _shape(self) -> ObjectConfig:
+        if self.kind == "box":
+            if self.size is None or self.diameter is not None:
+                raise ValueError("a box needs `size` (and no `diameter`)")
+            if not all(0.0 < c <= 2.0 for c in self.size):
+                raise ValueError(f"size must be in (0, 2] m per axis, got {self.size}")
+        elif self.diameter is None or self.size is not None:
+            raise ValueError("a sphere needs `diameter` (and no `size`)")
+        if self.inertia is not None:
+            a, b, c = self.inertia
+            if min(a, b, c) <= 0.0 or a + b < c or b + c < a or a + c < b:
+                raise ValueError("inertia must be positive and obey the triangle inequality")
+        return self
+
+    @property
+    def principal_inertia(self) -> Vec3:
+        if self.inertia is not None:
+            return self.inertia
+        m = self.mass
+        if self.size is None:  # a thin spherical shell: 2/3 m r²
+            r = (self.diameter or 0.0) / 2.0
+            i = 2.0 / 3.0 * m * r * r
+            return (i, i, i)
+        x, y, z = self.size
+        return (m * (y * y + z * z) / 12.0, m * (x * x + z * z) / 12.0, m * (x * x + y * y) / 12.0)
+
+
+class HolderConfig(FileModel):
+    """Where the object waits: the holder's support face (its centre; z up out of the face)."""
+
+    xyz: Vec3
+    rpy: Vec3 = (0.0, 0.0, 0.0)
+
+
+class FixtureConfig(FileModel):
+    """The fixed part of the insertion (experiment 2). Its frame sits at the slot's mouth; its x
+    axis is the slot axis, pointing into the slot. An aligned part has its frame parallel to the
+    fixture's; fully inserted, its leading (+x) face is `stroke` beyond the mouth."""
+
+    xyz: Vec3
+    rpy: Vec3 = (0.0, 0.0, 0.0)
+    stroke: float = Field(gt=0.0, le=0.5)  # m, mouth to bottom
+    clearance: float = Field(ge=0.0, le=0.01)  # m, per side between the part and the slot
+
+    @property
+    def slot_axis(self) -> Vec3:
+        """The slot axis (into the slot) in the cell frame."""
+        _, p, y = self.rpy
+        # the first column of Rz(y) Ry(p) Rx(r): the roll does not move the x axis
+        return (math.cos(y) * math.cos(p), math.sin(y) * math.cos(p), -math.sin(p))
+
+
 class CellConfig(FileModel):
     name: str = Field(pattern=NAME_PATTERN)
     urdf: str  # relative to the experiment file
     arms: tuple[ArmConfig, ...] = Field(min_length=1)
     tool: ToolConfig
     surface: SurfaceConfig | None = None
+    # The two-arm world (experiments 2 and 3): the nominal object, its holder, the fixed part.
+    object: ObjectConfig | None = None
+    holder: HolderConfig | None = None
+    fixture: FixtureConfig | None = None
 
     @model_validator(mode="after")
     def _unique(self) -> CellConfig:
@@ -133,6 +207,10 @@ class CellConfig(FileModel):
             raise ValueError(f"arm names must be unique, got {names}")
         if len(set(ports)) != len(ports):
             raise ValueError(f"each arm needs its own egm_port, got {ports}")
+        if (self.holder is not None or self.fixture is not None) and self.object is None:
+            raise ValueError("a holder or a fixture needs an object")
+        if self.fixture is not None and self.object is not None and self.object.kind != "box":
+            raise ValueError("the fixture takes a box-shaped part")
         return self
 
     def arm(self, name: str) -> ArmConfig:

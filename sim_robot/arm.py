@@ -10,15 +10,18 @@ from numpy.typing import NDArray
 
 from forceplan.adapters.cellfile import ArmConfig, CellConfig
 from forceplan.sim_robot.config import SimArmConfig, SimConfig
-from forceplan.sim_robot.contact import PlaneContact
+from forceplan.sim_robot.contact import true_plane
 from forceplan.sim_robot.ftsensor import FtSensor
 from forceplan.sim_robot.ik import DlsIk
 from forceplan.sim_robot.kernel import INTEG, ControllerKernel, build_map
 from forceplan.sim_robot.motion import Command, Mci, MotionLayer
 from forceplan.sim_robot.motors import DriveParams
+from forceplan.sim_robot.pads import PadFrame
 from forceplan.sim_robot.plant import GRAVITY, Plant, build_model, rpy_to_matrix
 from forceplan.sim_robot.servo import JointServo
 from forceplan.sim_robot.supervision import Supervisor
+from forceplan.sim_robot.vec import Vec, as_vec
+from forceplan.sim_robot.world_config import IDEAL, TruthConfig
 
 F64 = NDArray[np.float64]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -59,12 +62,19 @@ class Arm:
         sim_arm: SimArmConfig,
         rng: np.random.Generator,
         drive: DriveParams | None = None,
+        truth: TruthConfig = IDEAL,
+        base_true: pin.SE3 | None = None,
     ) -> None:
+        """`base_true`: where the base really is ([sim.truth]); the controller believes `[cell]`
+        (`self.base`): targets and the TCP feedback are in that frame, physics in the true one."""
         self.name = arm_cfg.name
         self.dt = 1.0 / sim.physics_hz
         self.drive = drive or DriveParams()
         self.base = pin.SE3(rpy_to_matrix(arm_cfg.base_rpy), np.array(arm_cfg.base_xyz))
-        model = build_model(urdf, cell.tool, self.base.rotation)
+        self.base_true = self.base if base_true is None else base_true
+        self._rb = self.base_true.rotation.copy()
+        self._pb = self.base_true.translation.copy()
+        model = build_model(urdf, cell.tool, self._rb)
         self.model = model
         self.plant = Plant(model, self.drive, self.dt, np.array(sim_arm.initial_joints))
         self.kernel = ControllerKernel()
@@ -89,6 +99,7 @@ class Arm:
             self.ik,
             frame_to_base,
             state=kx,
+            dead_time_s=truth.egm_dead_time_s,
         )
         kp, ki, kd = self.servo.gains
         for running in (True, False):
@@ -109,21 +120,13 @@ class Arm:
         self.supervisor = Supervisor(
             sim.supervision, self.plant.lower, self.plant.upper, self.plant.vmax
         )
-        self.contact: PlaneContact | None = None
-        if cell.surface is not None and sim.contact.kind != "none":
-            inv = self.base.inverse()
-            self.contact = PlaneContact(
-                inv.act(np.array(cell.surface.point)),
-                inv.rotation @ np.array(cell.surface.normal),
-                sim.contact,
-                cell.tool.tip_radius,
-            )
+        self.contact = true_plane(cell, sim, truth, self.base_true)
         self.sensor = FtSensor(sim.ft, self.dt, rng)
         tool = cell.tool
         r_tcp = rpy_to_matrix(tool.tcp_rpy)
         self._tcp_xyz = np.array(tool.tcp_xyz)
         self._z_tool_local = r_tcp[:, 2].copy()
-        self._grav_b = self.base.rotation.T @ GRAVITY
+        self._grav_b = self._rb.T @ GRAVITY
         self._mass = tool.mass
         self._com = np.array(tool.com_xyz)
         # tool weight in tool0: f = R0ᵀ m g = R_tcp (R_tcpframeᵀ m g); moment = com × f
@@ -160,15 +163,25 @@ class Arm:
             z_tool = o.rotation[:, 2]  # the TCP frame's z is the tool z
             res = contact.force(o.translation, z_tool, o0.translation, vel.linear, vel.angular)
         if res is not None:
-            w = self._contact_step(res)
+            f, pc = res
+            o0 = d.oMf[self.fid0]
+            self.sensor.sample(self._external(f, _cross(pc - o0.translation, f), o0))
             tau_ext = self.tau_ext
-            self.sensor.sample(w)
         else:
-            if self.in_contact:
-                self.in_contact = False
-                self.tau_ext = np.zeros(6)
-                self.contact_force = np.zeros(3)
-            self.sensor.sample(self._zero)
+            self._no_contact()
+        self._actuate(tau_ext)
+
+    def _no_contact(self) -> None:
+        if self.in_contact:
+            self.in_contact = False
+            self.tau_ext = np.zeros(6)
+            self.contact_force = np.zeros(3)
+        self.sensor.sample(self._zero)
+
+    def _actuate(self, tau_ext: F64 | None) -> None:
+        """The closed controller's tick and the integration step, with external torques Jᵀ F."""
+        plant = self.plant
+        q, v = plant.q, plant.v
         if self.motors_on:
             mo = self.motion
             volts = None
@@ -181,18 +194,47 @@ class Arm:
             volts = self._zero
         plant.step(volts, tau_ext)
 
-    def _contact_step(self, res: tuple[F64, F64]) -> F64:
-        """Jᵀ F for the dynamics, supervision, and the contact wrench in tool0 (returned)."""
+    # ------------------------------------------------------------------ the two-arm world
+    def pad_frame(self) -> PadFrame:
+        """Start of a physics step in the object world: the pad (TCP) in the cell frame as it
+        really is: centre, face normal (tool z), velocity of the centre, angular velocity."""
         m, d = self.plant.model, self.plant.data
-        f, pc = res
-        o0 = d.oMf[self.fid0]
-        p0, r0 = o0.translation, o0.rotation
+        pin.forwardKinematics(m, d, self.plant.q, self.plant.v)
+        o = pin.updateFramePlacement(m, d, self.fid_tcp)
+        vel = pin.getFrameVelocity(m, d, self.fid_tcp, LWA)
+        self._p_tcp = o.translation.copy()
+        rb = self._rb
+        cols = np.column_stack([o.translation, o.rotation[:, 2], vel.linear, vel.angular])
+        world = rb @ cols
+        world[:, 0] += self._pb
+        p, n, v, w = (as_vec(c) for c in world.T.tolist())
+        return p, n, v, w
+
+    def step_pad(self, force: Vec | None, moment: Vec | None) -> None:
+        """Finish the step begun by `pad_frame`: the object's wrench on the pad (cell frame,
+        moment about the pad centre) acts on the arm and is what the F/T sensor measures."""
+        if force is None or moment is None:
+            self._no_contact()
+            self._actuate(None)
+            return
+        m, d = self.plant.model, self.plant.data
+        rbt = self._rb.T
+        f = rbt @ np.array(force)
+        o0 = pin.updateFramePlacement(m, d, self.fid0)
+        moment0 = rbt @ np.array(moment) + _cross(self._p_tcp - o0.translation, f)
+        self.sensor.sample(self._external(f, moment0, o0))
+        self._actuate(self.tau_ext)
+
+    def _external(self, f: F64, moment0: F64, o0: pin.SE3) -> F64:
+        """An external force f and moment about tool0 (base frame): Jᵀ F for the dynamics,
+        supervision, and the wrench in tool0 axes for the sensor (returned)."""
+        m, d = self.plant.model, self.plant.data
+        r0 = o0.rotation
         jac = pin.computeFrameJacobian(m, d, self.plant.q, self.fid0, LWA)
-        moment = _cross(pc - p0, f)
-        self.tau_ext = jac[:3].T @ f + jac[3:].T @ moment
+        self.tau_ext = jac[:3].T @ f + jac[3:].T @ moment0
         self.contact_force = f
         self.in_contact = True
-        w = np.concatenate([r0.T @ f, r0.T @ moment])
+        w = np.concatenate([r0.T @ f, r0.T @ moment0])
         fn = float(np.linalg.norm(f))
         if fn > self.max_contact_force:
             self.max_contact_force = fn
@@ -252,9 +294,10 @@ class Arm:
         )
 
     def tcp_world(self) -> pin.SE3:
+        """The TCP where it really is (true base), in the cell frame."""
         m, d = self.model, self.plant.data
         pin.forwardKinematics(m, d, self.plant.q)
-        out: pin.SE3 = self.base * pin.updateFramePlacement(m, d, self.fid_tcp)
+        out: pin.SE3 = self.base_true * pin.updateFramePlacement(m, d, self.fid_tcp)
         return out
 
 

@@ -1,27 +1,45 @@
 """A cell: one or more arms in one world, advanced together one EGM cycle at a time.
 
 No clock inside: `t` is simulated time, advanced by `step_cycle`. The runner decides when.
-Session bookkeeping (comm timeout, auto-restart) is per arm and in simulated time.
+Session bookkeeping (comm timeout, auto-restart) is per arm and in simulated time. With an
+object in `[cell]` the arms and the object share each physics step (sim_robot/world.py); the
+real cell is `[cell]` moved by `[sim.truth]`'s errors (sim_robot/truth.py).
 """
 
 from __future__ import annotations
 
 import logging
+from typing import Protocol
 
 import numpy as np
 
 from forceplan.sim_robot.arm import Arm, ArmFeedback
 from forceplan.sim_robot.config import SimFile, arm_config
 from forceplan.sim_robot.motion import Command, Mci
+from forceplan.sim_robot.truth import true_world
+from forceplan.sim_robot.world import ObjectWorld
+from forceplan.sim_robot.world_config import ObjectPhysics, effective_truth
 
 logger = logging.getLogger("sim_robot")
 
 
+class CycleObserver(Protocol):
+    """Told after every cycle (the ground-truth recorder, sim_robot/truth_log.py)."""
+
+    def record(self, cell: Cell) -> None: ...
+
+
 class Cell:
-    def __init__(self, cfg: SimFile, urdf: str, seed: int | None = None) -> None:
+    def __init__(
+        self, cfg: SimFile, urdf: str, seed: int | None = None, *, ideal: bool = False
+    ) -> None:
+        """`ideal`: the world as drawn, whatever `[sim.truth]` says (the CLI's --ideal-world)."""
         self.cfg = cfg
         sim = cfg.sim
         base_seed = sim.seed if seed is None else seed
+        self.truth = effective_truth(sim.truth, ideal=ideal)
+        physics = sim.object or ObjectPhysics()
+        self.true_world = true_world(cfg.cell, physics, self.truth)
         self.arms = [
             Arm(
                 urdf,
@@ -30,13 +48,20 @@ class Cell:
                 sim,
                 arm_config(cfg, a.name),
                 np.random.default_rng([base_seed, i]),
+                truth=self.truth,
+                base_true=self.true_world.bases[a.name],
             )
             for i, a in enumerate(cfg.cell.arms)
         ]
+        n = len(self.arms)
+        self.world = ObjectWorld(self.true_world, physics, n) if cfg.cell.object else None
         self.t = 0.0
         self.cycle = 0
         self.cycle_s = sim.cycle_ms / 1000.0
         self.steps = sim.steps_per_cycle
+        self.dt = 1.0 / sim.physics_hz
+        self._delayed = self.truth.egm_dead_time_s > 0.0
+        self.recorder: CycleObserver | None = None
         for arm in self.arms:
             arm.motion.start_session(0.0, arm.plant.q)
 
@@ -47,11 +72,21 @@ class Cell:
         """Advance one cycle; returns the arms whose EGM session restarted (new seqno 0)."""
         arms = self.arms
         before = [(a.motion.mci, a.motors_on) for a in arms]
-        for _ in range(self.steps):
-            for arm in arms:
-                arm.step()
+        for k in range(self.steps):
+            t = self.t + k * self.dt
+            if self._delayed:
+                for arm in arms:
+                    if arm.motion.delayed:
+                        arm.motion.release(t)
+            if self.world is None:
+                for arm in arms:
+                    arm.step()
+            else:
+                self._world_step(t)
         self.cycle += 1
         self.t = self.cycle * self.cycle_s
+        if self.recorder is not None:
+            self.recorder.record(self)
         restarted: list[int] = []
         for i, arm in enumerate(arms):
             self._supervise(i, arm, restarted)
@@ -65,6 +100,16 @@ class Cell:
                     arm.motion.reason or "new session",
                 )
         return restarted
+
+    def _world_step(self, t: float) -> None:
+        """One physics step of arms and object together (sim_robot/world.py)."""
+        assert self.world is not None
+        pw = self.world.step([arm.pad_frame() for arm in self.arms], t, self.dt)
+        for i, arm in enumerate(self.arms):
+            if pw is not None and pw.active[i]:
+                arm.step_pad(pw.force[i], pw.moment[i])
+            else:
+                arm.step_pad(None, None)
 
     def _supervise(self, i: int, arm: Arm, restarted: list[int]) -> None:
         sim = self.cfg.sim

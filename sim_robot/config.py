@@ -22,6 +22,7 @@ from forceplan.adapters.cellfile import (
     read_text,
     validate,
 )
+from forceplan.sim_robot.world_config import ObjectPhysics, TruthConfig
 
 # ------------------------------------------------------------------------------------ [sim]
 
@@ -97,6 +98,9 @@ class SimConfig(FileModel):
     contact: ContactConfig = Field(default_factory=ContactConfig)
     supervision: SupervisionConfig = Field(default_factory=SupervisionConfig)
     arms: tuple[SimArmConfig, ...] = Field(min_length=1)
+    # hooks for the two-arm world and the real cell's errors (sim_robot/world_config.py)
+    object: ObjectPhysics | None = None  # physics of [cell.object]; None: the defaults
+    truth: TruthConfig | None = None  # None: no geometric errors, the EGM dead time on
 
     @field_validator("cycle_ms")
     @classmethod

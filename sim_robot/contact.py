@@ -29,9 +29,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
-from forceplan.sim_robot.config import ContactConfig
+from forceplan.adapters.cellfile import CellConfig
+from forceplan.sim_robot.config import ContactConfig, SimConfig
+from forceplan.sim_robot.plant import rpy_to_matrix
+from forceplan.sim_robot.world_config import TruthConfig
 
 F64 = NDArray[np.float64]
 # Default contact damping as a relaxation time, c = k·τ: materials' losses scale with their
@@ -83,3 +87,23 @@ class PlaneContact:
             vt = vc - vn * n
             f = f - (self.mu * fn / math.sqrt(float(vt @ vt) + self.eps2)) * vt
         return f, pc
+
+
+def true_plane(
+    cell: CellConfig, sim: SimConfig, truth: TruthConfig, base: pin.SE3
+) -> PlaneContact | None:
+    """`[cell.surface]` as it really is, in the arm's true base frame: the point moved and the
+    normal turned by `[sim.truth].surface_error` (in the cell frame), the stiffness and damping
+    scaled by `surface_stiffness_factor`."""
+    if cell.surface is None or sim.contact.kind == "none":
+        return None
+    err = truth.surface_error
+    point = np.array(cell.surface.point) + np.array(err.xyz)
+    normal = rpy_to_matrix(err.rpy) @ np.array(cell.surface.normal)
+    cfg = sim.contact
+    factor = truth.surface_stiffness_factor
+    if factor != 1.0:
+        damping = None if cfg.damping is None else cfg.damping * factor
+        cfg = cfg.model_copy(update={"stiffness": cfg.stiffness * factor, "damping": damping})
+    inv = base.inverse()
+    return PlaneContact(inv.act(point), inv.rotation @ normal, cfg, cell.tool.tip_radius)

@@ -8,11 +8,16 @@ low-pass filtered and turned into a joint speed with ABB's position guidance law
 which is integrated into the PID's set-point q_sp (clamped to the joint limits); the PID
 tracks q_sp. Pose targets are solved by the robot's own IK (`ik.py`), cartesian speed
 references mapped through the Jacobian. The session state is the MCI state.
+
+Dead time: ABB documents 10–20 ms of control lag between an EGM reference and the robot's
+response, on top of the filter. A message is checked (and can end the session) when it arrives,
+but its target reaches the guidance law only `dead_time_s` later (`release`, every servo tick).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Protocol
@@ -75,9 +80,12 @@ class MotionLayer:
         ik: DlsIk,
         frame_to_base: pin.SE3,
         state: F64 | None = None,
+        dead_time_s: float = 0.0,
     ) -> None:
         """`state`: optional (≥6, 6) storage shared with `kernel.ControllerKernel`: rows 0–1
         q_ref/q̇_ref, 2 q_sp, 4–5 q_target/q̇_target."""
+        self.dead_time = dead_time_s
+        self._queue: deque[tuple[float, F64 | None, F64 | None]] = deque()
         self.cfg = cfg
         self.dt = dt
         self.lower, self.upper, self.vmax = lower, upper, vmax
@@ -95,6 +103,7 @@ class MotionLayer:
         self.q_ref, self.v_ref = self._ref[0], self._ref[1]
         self.q_target[:] = q0
         self.q_ref[:] = q0
+        self._newest_q = q0.copy()  # the newest accepted target, applied or still delayed
         self._tmp2 = np.zeros((2, 6))
         self._speed = np.zeros(6)
         self._nvmax = -vmax
@@ -139,6 +148,8 @@ class MotionLayer:
         self.session_t = 0.0
         self.session_started_at = now
         self.last_msg_at = None
+        self._queue.clear()
+        self._newest_q = q.copy()
 
     def stop(self, now: float, reason: str, *, error: bool) -> None:
         """End the session; the arm holds where it is (EGM_STOP_HOLD)."""
@@ -147,6 +158,7 @@ class MotionLayer:
         self.mci = Mci.ERROR if error else Mci.STOPPED
         self.reason = reason
         self.v_sp[:] = 0.0
+        self._queue.clear()
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -167,7 +179,7 @@ class MotionLayer:
             if len(cmd.joints) != 6:
                 self._reject("wrong_size")
                 return
-            q_new = np.asarray(cmd.joints, dtype=np.float64)
+            q_new = np.array(cmd.joints, dtype=np.float64)
         elif cmd.position is not None:
             q_new = self._solve_pose(cmd.position, cmd.quaternion)
             if q_new is None:
@@ -176,7 +188,7 @@ class MotionLayer:
             if (q_new < self.lower).any() or (q_new > self.upper).any():
                 self.stop(now, "joint_target_out_of_bounds", error=True)
                 return
-            self.q_target[:] = q_new
+            self._newest_q = q_new
         v_new: F64 | None = None
         if cmd.joint_speeds is not None and len(cmd.joint_speeds) == 6:
             v_new = np.asarray(cmd.joint_speeds, dtype=np.float64)
@@ -184,21 +196,41 @@ class MotionLayer:
             tw = np.asarray(cmd.cartesian_speeds, dtype=np.float64)
             r = self.frame_to_base.rotation
             tw_b = np.concatenate([r @ tw[:3], r @ tw[3:]])
-            v_new = self.ik.joint_speeds(self.q_target, tw_b)
+            v_new = self.ik.joint_speeds(self._newest_q, tw_b)
+        if v_new is not None and (np.abs(v_new) > self.vmax).any():
+            self.stop(now, "speed_reference_out_of_bounds", error=True)
+            return
+        if v_new is None and q_new is not None:
+            v_new = np.zeros(6)
+        if self.dead_time > 0.0:
+            self._queue.append((now + self.dead_time, q_new, v_new))
+        else:
+            self._apply(q_new, v_new)
+
+    def _apply(self, q_new: F64 | None, v_new: F64 | None) -> None:
+        if q_new is not None:
+            self.q_target[:] = q_new
         if v_new is not None:
-            if (np.abs(v_new) > self.vmax).any():
-                self.stop(now, "speed_reference_out_of_bounds", error=True)
-                return
             self.v_target[:] = v_new
-        elif q_new is not None:
-            self.v_target[:] = 0.0
+
+    @property
+    def delayed(self) -> bool:
+        """Targets wait in the dead-time queue."""
+        return bool(self._queue)
+
+    def release(self, now: float) -> None:
+        """Hand the targets whose dead time has passed to the guidance law (every servo tick)."""
+        queue = self._queue
+        while queue and queue[0][0] <= now + 1e-9:
+            _, q_new, v_new = queue.popleft()
+            self._apply(q_new, v_new)
 
     def _solve_pose(self, pos: F64, quat: F64 | None) -> F64 | None:
         if len(pos) != 3 or (quat is not None and len(quat) != 4):
             self._reject("wrong_size")
             return None
         if quat is None:
-            pin.forwardKinematics(self.ik.model, self.ik.data, self.q_target)
+            pin.forwardKinematics(self.ik.model, self.ik.data, self._newest_q)
             rot = pin.updateFramePlacement(self.ik.model, self.ik.data, self.ik.fid).rotation
             target = pin.SE3(rot, self.frame_to_base.act(np.asarray(pos, dtype=np.float64)))
         else:
@@ -209,7 +241,7 @@ class MotionLayer:
             w, x, y, z = (float(c) / n for c in quat)
             local = pin.SE3(pin.Quaternion(w, x, y, z).matrix(), np.asarray(pos, dtype=np.float64))
             target = self.frame_to_base * local
-        q, ok = self.ik.solve(target, self.q_target)
+        q, ok = self.ik.solve(target, self._newest_q)
         if not ok:
             self._reject("ik_not_converged")
             return None

@@ -41,9 +41,17 @@ def config(overrides: dict[str, Any] | None = None, path: Path = EXP1) -> tuple[
     return parse_config(raw, path.parent)
 
 
-def make_cell(overrides: dict[str, Any] | None = None, seed: int | None = None) -> Cell:
-    cfg, urdf = config(overrides)
-    return Cell(cfg, str(urdf), seed=seed)
+def make_cell(
+    overrides: dict[str, Any] | None = None,
+    seed: int | None = None,
+    *,
+    ideal: bool = True,
+    path: Path = EXP1,
+) -> Cell:
+    """A cell from an experiment file; by default the ideal world (the drawing: no errors, no
+    dead time), which the hand calculations in the tests assume. `ideal=False`: `[sim.truth]`."""
+    cfg, urdf = config(overrides, path)
+    return Cell(cfg, str(urdf), seed=seed, ideal=ideal)
 
 
 def surface_target(arm: Arm, cell: Cell, depth: float) -> F64:
@@ -58,7 +66,7 @@ def surface_target(arm: Arm, cell: Cell, depth: float) -> F64:
     r = cell.cfg.cell.tool.tip_radius
     gap = float(n_w @ (p_w - r * tool_z - np.array(surf.point))) - r
     goal = pin.SE3(tcp_w.rotation, p_w - (gap + depth) * n_w)
-    q, ok = arm.ik.solve(arm.base.inverse() * goal, arm.plant.q)
+    q, ok = arm.ik.solve(arm.base_true.inverse() * goal, arm.plant.q)
     assert ok
     return q
 

@@ -43,10 +43,12 @@ def test_holds_still_without_commands() -> None:
     assert np.linalg.norm(arm.tcp_world().translation - p0) < 1e-5
 
 
-@pytest.mark.parametrize("speeds", [True, False])
-def test_joint_ramp_lag(speeds: bool) -> None:
-    """Lag of a joint ramp: the 20 Hz filter (8 ms) with speed_ref, + 1/k (200 ms) without."""
-    cell = make_cell(NO_CONTACT)
+@pytest.mark.parametrize(("speeds", "dead"), [(True, 0.0), (False, 0.0), (True, 0.016)])
+def test_joint_ramp_lag(speeds: bool, dead: float) -> None:
+    """Lag of a joint ramp: the 20 Hz filter (8 ms) with speed_ref, + 1/k (200 ms) without,
+    + the EGM dead time ([sim.truth].egm_dead_time_s, ABB's 10–20 ms)."""
+    over = {"sim": {"contact": {"kind": "none"}, "truth": {"egm_dead_time_s": dead}}}
+    cell = make_cell(over, ideal=False)
     arm = cell.arms[0]
     q0 = arm.plant.q.copy()
     w = np.full(6, 0.1)
@@ -60,7 +62,7 @@ def test_joint_ramp_lag(speeds: bool) -> None:
         if cell.t > 2.5:
             lags.append((q0 + w * (cell.t - 0.6) - arm.plant.q) / w)
     lag = float(np.mean(lags))
-    expected = 1 / (2 * math.pi * 20) + (0.0 if speeds else 1 / 5.0)
+    expected = 1 / (2 * math.pi * 20) + (0.0 if speeds else 1 / 5.0) + dead
     assert lag == pytest.approx(expected, abs=0.004)
 
 

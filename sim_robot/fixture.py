@@ -1,0 +1,154 @@
+"""The fixed part of the insertion: a slot along its frame's x axis that the box's +x face enters.
+
+Insertion depth d = (leading face centre − mouth) · axis. Pushed in (d > 0), an aligned part
+meets a stop (stiff spring k d) that holds until k d reaches the breakaway force; then it slides
+with a low, velocity-regularised friction over the stroke and hits the bottom (stiff again).
+Inside, the slot's walls centre the part beyond the clearance (springs at the leading face and
+where the walls begin, so tilt is resisted too); a 45° chamfer as deep as `jam_lateral_m`
+widens the allowance at the mouth, so a part within it is guided in. A part that arrives offset
+beyond `jam_lateral_m`, or tilted or rolled beyond `jam_angle_rad`, or that turns so while
+inside, jams: a wall at the depth where it happened, against further insertion, until it is
+pulled out. Phases for the record: 0 free, 1 at the stop, 2 sliding, 3 at the bottom, 4 jammed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import pinocchio as pin
+
+from forceplan.sim_robot.body import RigidBody
+from forceplan.sim_robot.vec import (
+    ZERO,
+    Vec,
+    add,
+    as_mat,
+    as_vec,
+    column,
+    cross,
+    dot,
+    norm,
+    scale,
+    sub,
+)
+from forceplan.sim_robot.world_config import FixturePhysics
+
+logger = logging.getLogger("sim_robot")
+FREE, STOP, SLIDING, BOTTOM, JAMMED = range(5)
+COMPLETE_TOL_M = 0.0005
+
+
+class SlotFixture:
+    def __init__(
+        self, frame: pin.SE3, stroke: float, clearance: float, cfg: FixturePhysics, half: Vec
+    ) -> None:
+        self.mouth = as_vec(frame.translation)
+        rot = as_mat(frame.rotation)
+        self.axis = column(rot, 0)
+        self.y_slot, self.z_slot = column(rot, 1), column(rot, 2)
+        self.stroke = stroke
+        self.clearance = clearance
+        self.cfg = cfg
+        self.half_x = float(half[0])
+        self.broken = False
+        self.jammed = False
+        self.jam_depth = 0.0
+        self.complete = False
+        self.phase = FREE
+        self.depth = -math.inf
+        self.axial_force = 0.0  # N, pushing back on the part along −axis
+        self.breakaway_t: float | None = None
+        self.breakaway_force = 0.0
+        self.max_depth = 0.0
+        self.misalignment = (0.0, 0.0, 0.0)  # lateral m, tilt rad, roll rad
+
+    def step(self, body: RigidBody, t: float, dt: float) -> tuple[Vec, Vec] | None:
+        x_part = column(body.R, 0)
+        lead = add(body.p, scale(x_part, self.half_x))
+        rel = sub(lead, self.mouth)
+        d = dot(rel, self.axis)
+        self.depth = d
+        if d <= 0.0:
+            if d < -0.001 and (self.broken or self.jammed):  # pulled out: the slot is reset
+                self.broken = self.jammed = False
+            self.phase = FREE
+            self.axial_force = 0.0
+            return None
+        self.max_depth = max(self.max_depth, d)
+        dv = dot(body.point_velocity(lead), self.axis)
+        self._check_alignment(body, rel, d, t)
+        f_ax = self._axial(d, dv, t)
+        self.axial_force = f_ax
+        force = scale(self.axis, -f_ax)
+        torque = cross(sub(lead, body.p), force)
+        if not self.jammed:
+            chamfer = self.cfg.jam_lateral_m
+            walls = [(lead, self.clearance + max(0.0, chamfer - d))]
+            if chamfer < d < 2.0 * self.half_x + chamfer:  # the part's axis where the walls begin
+                walls.append((sub(lead, scale(x_part, d - chamfer)), self.clearance))
+            for point, allowance in walls:
+                f = self._wall(body, point, allowance)
+                if f is not ZERO:
+                    force = add(force, f)
+                    torque = add(torque, cross(sub(point, body.p), f))
+        return force, torque
+
+    def _check_alignment(self, body: RigidBody, rel: Vec, d: float, t: float) -> None:
+        lateral = norm(sub(rel, scale(self.axis, d)))
+        tilt = math.acos(min(1.0, abs(dot(column(body.R, 0), self.axis))))
+        y_part = column(body.R, 1)
+        roll = abs(math.atan2(dot(y_part, self.z_slot), dot(y_part, self.y_slot)))
+        roll = min(roll, math.pi - roll)  # a box's section looks the same turned by 180°
+        self.misalignment = (lateral, tilt, roll)
+        if self.jammed or self.phase == BOTTOM:
+            return
+        tol = self.cfg.jam_angle_rad
+        if lateral > self.cfg.jam_lateral_m or tilt > tol or roll > tol:
+            self.jammed = True
+            self.jam_depth = d
+            logger.warning(
+                "t=%.3f part jammed in the fixed part at depth %.2f mm (lateral %.2f mm,"
+                " tilt %.2f°, roll %.2f°)",
+                t,
+                d * 1e3,
+                lateral * 1e3,
+                math.degrees(tilt),
+                math.degrees(roll),
+            )
+
+    def _axial(self, d: float, dv: float, t: float) -> float:
+        """The fixed part's push back along −axis [N] (negative: friction pulling it in)."""
+        k, c = self.cfg.stiffness, self.cfg.damping
+        if self.jammed:
+            self.phase = JAMMED
+            return max(0.0, k * (d - self.jam_depth) + c * dv) if d > self.jam_depth else 0.0
+        if not self.broken:
+            self.phase = STOP
+            if k * d >= self.cfg.breakaway_force_n:
+                self.broken = True
+                self.breakaway_t = t
+                self.breakaway_force = k * d
+                logger.warning("t=%.3f the stop broke away at %.2f N", t, k * d)
+            return max(0.0, k * d + c * dv)
+        f = self.cfg.slide_friction_n * math.tanh(dv / self.cfg.slide_v_eps)
+        self.phase = SLIDING
+        if d > self.stroke:
+            self.phase = BOTTOM
+            f += max(0.0, k * (d - self.stroke) + c * dv)
+        if d >= self.stroke - COMPLETE_TOL_M:
+            self.complete = True
+        return f
+
+    def _wall(self, body: RigidBody, point: Vec, allowance: float) -> Vec:
+        """The slot's walls on a point of the part's axis: a spring beyond the allowance (the
+        clearance, widened by the 45° chamfer at the mouth)."""
+        rel = sub(point, self.mouth)
+        off = sub(rel, scale(self.axis, dot(rel, self.axis)))
+        dist = norm(off)
+        over = dist - allowance
+        if over <= 0.0:
+            return ZERO
+        u = scale(off, 1.0 / dist)
+        f = self.cfg.stiffness * over + self.cfg.damping * dot(body.point_velocity(point), u)
+        return scale(u, -max(f, 0.0))
