@@ -51,6 +51,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
         rate=options.outer_rate_hz,
         transport=options.transport,
         seed=options.seed,
+        sim_args=("--truth", str(out_dir)),  # the sim's ground truth beside the recording
     ) as cell:
         code = _follow(cell.daemon, cell.sim, console)
     if code != 0:
@@ -58,6 +59,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
     result = report(out_dir / "run.mcap", out_dir)
     print_report(result, console)
     console.print(f"recording: {out_dir / 'run.mcap'}; logs: {out_dir}/daemon.log, sim.log")
+    console.print(f"the sim's ground truth (never read by the service): {out_dir}/sim_truth.*")
     return code
 
 

@@ -73,7 +73,9 @@ class Arm:
         self.base = pin.SE3(rpy_to_matrix(arm_cfg.base_rpy), np.array(arm_cfg.base_xyz))
         self.base_true = self.base if base_true is None else base_true
         self._rb = self.base_true.rotation.copy()
-        self._pb = self.base_true.translation.copy()
+        self._pb_f = as_vec(self.base_true.translation)
+        self._pad_buf = np.zeros((3, 4))
+        self._base_is_origin = bool(np.array_equal(self._rb, np.eye(3)))
         model = build_model(urdf, cell.tool, self._rb)
         self.model = model
         self.plant = Plant(model, self.drive, self.dt, np.array(sim_arm.initial_joints))
@@ -202,13 +204,17 @@ class Arm:
         pin.forwardKinematics(m, d, self.plant.q, self.plant.v)
         o = pin.updateFramePlacement(m, d, self.fid_tcp)
         vel = pin.getFrameVelocity(m, d, self.fid_tcp, LWA)
-        self._p_tcp = o.translation.copy()
-        rb = self._rb
-        cols = np.column_stack([o.translation, o.rotation[:, 2], vel.linear, vel.angular])
-        world = rb @ cols
-        world[:, 0] += self._pb
-        p, n, v, w = (as_vec(c) for c in world.T.tolist())
-        return p, n, v, w
+        buf = self._pad_buf  # columns: centre, normal, velocity, angular velocity (base frame)
+        hom = o.homogeneous  # one conversion each, not four
+        twist = vel.vector
+        buf[:, 0] = hom[:3, 3]
+        buf[:, 1] = hom[:3, 2]
+        buf[:, 2] = twist[:3]
+        buf[:, 3] = twist[3:]
+        rows = (buf if self._base_is_origin else self._rb @ buf).tolist()
+        (px, nx, vx, wx), (py, ny, vy, wy), (pz, nz, vz, wz) = rows
+        bx, by, bz = self._pb_f
+        return (px + bx, py + by, pz + bz), (nx, ny, nz), (vx, vy, vz), (wx, wy, wz)
 
     def step_pad(self, force: Vec | None, moment: Vec | None) -> None:
         """Finish the step begun by `pad_frame`: the object's wrench on the pad (cell frame,
@@ -221,7 +227,7 @@ class Arm:
         rbt = self._rb.T
         f = rbt @ np.array(force)
         o0 = pin.updateFramePlacement(m, d, self.fid0)
-        moment0 = rbt @ np.array(moment) + _cross(self._p_tcp - o0.translation, f)
+        moment0 = rbt @ np.array(moment) + _cross(self._pad_buf[:, 0] - o0.translation, f)
         self.sensor.sample(self._external(f, moment0, o0))
         self._actuate(self.tau_ext)
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from forceplan.sim_robot.vec import Mat, Vec, add, as_mat, as_vec, cross, exp_so3, matmul, mul, tmul
+from forceplan.sim_robot.vec import Mat, Vec, add, as_mat, as_vec, cross, exp_so3, matmul
 
 F64 = NDArray[np.float64]
 G_Z = -9.81
@@ -44,22 +44,36 @@ class RigidBody:
         """Advance dt under gravity + `force` (world, at the centre) + `torque` (world)."""
         im = self._inv_m * dt
         vx, vy, vz = self.v
-        self.v = (vx + force[0] * im, vy + force[1] * im, vz + (force[2] * self._inv_m + G_Z) * dt)
+        vx, vy, vz = vx + force[0] * im, vy + force[1] * im, vz + force[2] * im + G_Z * dt
+        self.v = (vx, vy, vz)
         r = self.R
-        wb = tmul(r, self.w)
-        i, ii = self.inertia, self._inv_i
-        gyro = cross(wb, (i[0] * wb[0], i[1] * wb[1], i[2] * wb[2]))
-        tb = tmul(r, torque)
-        wb = (
-            wb[0] + (tb[0] - gyro[0]) * ii[0] * dt,
-            wb[1] + (tb[1] - gyro[1]) * ii[1] * dt,
-            wb[2] + (tb[2] - gyro[2]) * ii[2] * dt,
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
+        x, y, z = self.w
+        wb0, wb1, wb2 = (
+            r00 * x + r10 * y + r20 * z,
+            r01 * x + r11 * y + r21 * z,
+            r02 * x + r12 * y + r22 * z,
         )
-        self.w = mul(r, wb)
+        x, y, z = torque
+        t0, t1, t2 = (
+            r00 * x + r10 * y + r20 * z,
+            r01 * x + r11 * y + r21 * z,
+            r02 * x + r12 * y + r22 * z,
+        )
+        (i0, i1, i2), (j0, j1, j2) = self.inertia, self._inv_i
+        # Euler: I ẇ = τ − w × (I w), in body axes
+        wb0 += (t0 - (wb1 * i2 * wb2 - wb2 * i1 * wb1)) * j0 * dt
+        wb1 += (t1 - (wb2 * i0 * wb0 - wb0 * i2 * wb2)) * j1 * dt
+        wb2 += (t2 - (wb0 * i1 * wb1 - wb1 * i0 * wb0)) * j2 * dt
+        self.w = (
+            r00 * wb0 + r01 * wb1 + r02 * wb2,
+            r10 * wb0 + r11 * wb1 + r12 * wb2,
+            r20 * wb0 + r21 * wb1 + r22 * wb2,
+        )
         px, py, pz = self.p
-        vx, vy, vz = self.v
         self.p = (px + vx * dt, py + vy * dt, pz + vz * dt)
-        self.R = matmul(r, exp_so3((wb[0] * dt, wb[1] * dt, wb[2] * dt)))
+        if wb0 or wb1 or wb2:
+            self.R = matmul(r, exp_so3((wb0 * dt, wb1 * dt, wb2 * dt)))
         self._n += 1
         if self._n % self._RENORM == 0:
             u, _, vt = np.linalg.svd(np.array(self.R))

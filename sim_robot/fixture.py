@@ -101,7 +101,7 @@ class SlotFixture:
         roll = abs(math.atan2(dot(y_part, self.z_slot), dot(y_part, self.y_slot)))
         roll = min(roll, math.pi - roll)  # a box's section looks the same turned by 180°
         self.misalignment = (lateral, tilt, roll)
-        if self.jammed or self.phase == BOTTOM:
+        if self.jammed:
             return
         tol = self.cfg.jam_angle_rad
         if lateral > self.cfg.jam_lateral_m or tilt > tol or roll > tol:

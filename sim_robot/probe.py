@@ -81,6 +81,18 @@ class EgmProbe:
         self.close()
 
 
+def probe_pair() -> list[EgmProbe]:
+    """Two probes on consecutive ports (PORT, PORT + 1): the sensor side of a two-arm cell, as
+    `spawn_sim(config, probes[0].port)` points arm i at PORT + i."""
+    for _ in range(50):
+        first = EgmProbe()
+        try:
+            return [first, EgmProbe(port=first.port + 1)]
+        except OSError:
+            first.close()
+    raise RuntimeError("no two consecutive free UDP ports")
+
+
 def spawn_sim(
     config: str | Path, port: int, *args: str, ready_timeout: float = 60.0
 ) -> subprocess.Popen[str]:

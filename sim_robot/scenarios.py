@@ -20,6 +20,8 @@ from forceplan.sim_robot.config import SimFile, parse_config
 F64 = NDArray[np.float64]
 ROOT = Path(__file__).resolve().parent.parent
 EXP1 = ROOT / "configs" / "exp1_rigid_circle.toml"
+EXP2 = ROOT / "configs" / "exp2_cooperative_insertion.toml"
+EXP3 = ROOT / "configs" / "exp3_basketball.toml"
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> None:
@@ -132,11 +134,34 @@ def dump_toml(raw: dict[str, Any], prefix: str = "") -> str:
     return "\n".join(x for x in lines if x)
 
 
-def write_config(path: Path, overrides: dict[str, Any] | None = None) -> Path:
-    """exp1 with overrides, written to `path` with an absolute URDF path; for subprocess tests."""
-    raw = copy.deepcopy(load_raw())
+def write_config(path: Path, overrides: dict[str, Any] | None = None, source: Path = EXP1) -> Path:
+    """An experiment file (exp1 unless `source`) with overrides, written to `path` with an
+    absolute URDF path; for subprocess tests."""
+    raw = copy.deepcopy(load_raw(source))
     if overrides:
         _merge(raw, overrides)
-    raw["cell"]["urdf"] = str((EXP1.parent / raw["cell"]["urdf"]).resolve())
+    raw["cell"]["urdf"] = str((source.parent / raw["cell"]["urdf"]).resolve())
     path.write_text(dump_toml(raw) + "\n")
     return path
+
+
+def grasp_targets(rotation: F64, centre: F64, gap: float) -> list[tuple[F64, F64]]:
+    """Pose targets (cell frame: position, quaternion [w, x, y, z]) for two pads on either side
+    of an object whose z axis is the grasp axis (the exp2/exp3 convention): arm 1's pad at
+    centre − gap·z facing +z, arm 2's at centre + gap·z facing −z, tool x along −y."""
+    z, y = rotation[:, 2], rotation[:, 1]
+    out = []
+    for side in (1.0, -1.0):
+        z_tool = side * z
+        x_tool = -y
+        y_tool = np.array(
+            [
+                z_tool[1] * x_tool[2] - z_tool[2] * x_tool[1],
+                z_tool[2] * x_tool[0] - z_tool[0] * x_tool[2],
+                z_tool[0] * x_tool[1] - z_tool[1] * x_tool[0],
+            ]
+        )
+        quat = pin.Quaternion(np.column_stack([x_tool, y_tool, z_tool]))
+        quat.normalize()
+        out.append((centre - side * gap * z, np.array([quat.w, quat.x, quat.y, quat.z])))
+    return out

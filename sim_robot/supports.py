@@ -64,32 +64,47 @@ class PlaneSupport:
         self.normal_force = 0.0
 
     def step(self, body: RigidBody, dt: float) -> Wrench | None:
-        n, centre = self.n, body.p
-        gap = dot(centre, n) - self.level  # the centre's height above the face
+        nx, ny, nz = self.n
+        cx, cy, cz = body.p
+        gap = cx * nx + cy * ny + cz * nz - self.level  # the centre's height above the face
         if self.half is None:
             return self._sphere(body, gap - self.radius, dt)
-        nb = tmul(body.R, n)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = body.R
+        b0, b1, b2 = (
+            r00 * nx + r10 * ny + r20 * nz,
+            r01 * nx + r11 * ny + r21 * nz,
+            r02 * nx + r12 * ny + r22 * nz,
+        )
         h = self.half
-        if gap >= abs(nb[0]) * h[0] + abs(nb[1]) * h[1] + abs(nb[2]) * h[2]:
+        if gap >= abs(b0) * h[0] + abs(b1) * h[1] + abs(b2) * h[2]:
             self._off()
             return None
-        force, torque, total = ZERO, ZERO, 0.0
-        for i, corner in enumerate(self.corners):
-            depth = -gap - (nb[0] * corner[0] + nb[1] * corner[1] + nb[2] * corner[2])
+        vx, vy, vz = body.v
+        wx, wy, wz = body.w
+        fx = fy = fz = tx = ty = tz = total = 0.0
+        for i, (a, b, c) in enumerate(self.corners):  # inlined: this runs 4–8 times a step
+            depth = -gap - (b0 * a + b1 * b + b2 * c)
             e = self.e[i]
-            arm = mul(body.R, corner) if depth > 0.0 else ZERO
-            if depth <= 0.0 or not self._inside(add(centre, arm)):
+            if depth <= 0.0:
                 e[0] = e[1] = e[2] = 0.0
                 continue
-            v = add(body.v, cross(body.w, arm))
-            f, fn, _ = penalty(self.law, depth, 1.0, n, v, e, dt)
+            ax, ay, az = (
+                r00 * a + r01 * b + r02 * c,
+                r10 * a + r11 * b + r12 * c,
+                r20 * a + r21 * b + r22 * c,
+            )
+            if not self._inside((cx + ax, cy + ay, cz + az)):
+                e[0] = e[1] = e[2] = 0.0
+                continue
+            v = (vx + wy * az - wz * ay, vy + wz * ax - wx * az, vz + wx * ay - wy * ax)
+            (f0, f1, f2), fn, _ = penalty(self.law, depth, 1.0, self.n, v, e, dt)
             if fn > 0.0:
                 total += fn
-                force = add(force, f)
-                torque = add(torque, cross(arm, f))
+                fx, fy, fz = fx + f0, fy + f1, fz + f2
+                tx, ty, tz = tx + ay * f2 - az * f1, ty + az * f0 - ax * f2, tz + ax * f1 - ay * f0
         self.normal_force = total
         self.touching = total > 0.0
-        return (force, torque) if self.touching else None
+        return ((fx, fy, fz), (tx, ty, tz)) if self.touching else None
 
     def _sphere(self, body: RigidBody, gap: float, dt: float) -> Wrench | None:
         if gap >= 0.0:

@@ -60,7 +60,7 @@ class FixturePhysics(FileModel):
 
     breakaway_force_n: float = Field(default=11.2, gt=0.0)
     slide_friction_n: float = Field(default=1.5, ge=0.0)  # N: a greased sliding fit
-    slide_v_eps: float = Field(default=1.0e-3, gt=0.0)  # m/s, regularisation of the slide friction
+    slide_v_eps: float = Field(default=1.0e-4, gt=0.0)  # m/s, regularises the slide friction
     # N/m: stop, bottom, jam and side walls (steel, through the part). The walls act 0.1 m from
     # the part's centre: 1e5 N/m keeps its turning mode at ω dt ≈ 0.5 at 1 kHz.
     stiffness: float = Field(default=1.0e5, gt=0.0)
@@ -91,7 +91,7 @@ class ObjectPhysics(FileModel):
     floor_stiffness: float = Field(default=2.5e4, gt=0.0)  # N/m per contact point, as the holder
     floor_damping: float = Field(default=40.0, ge=0.0)
     floor_friction_mu: float = Field(default=0.5, gt=0.0)
-    drop_fall_s: float = Field(default=0.1, gt=0.0)  # s of free fall after a lift = dropped
+    drop_fall_s: float = Field(default=0.05, gt=0.0)  # s of free fall (12 mm) after a lift
 
 
 class PoseError(FileModel):
