@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +76,7 @@ class Arm:
         self._rb = self.base_true.rotation.copy()
         self._pb_f = as_vec(self.base_true.translation)
         self._pad_buf = np.zeros((3, 4))
+        self._wrench = np.zeros(6)  # force, moment about tool0 (base frame)
         self._base_is_origin = bool(np.array_equal(self._rb, np.eye(3)))
         model = build_model(urdf, cell.tool, self._rb)
         self.model = model
@@ -235,13 +237,15 @@ class Arm:
         """An external force f and moment about tool0 (base frame): Jᵀ F for the dynamics,
         supervision, and the wrench in tool0 axes for the sensor (returned)."""
         m, d = self.plant.model, self.plant.data
-        r0 = o0.rotation
         jac = pin.computeFrameJacobian(m, d, self.plant.q, self.fid0, LWA)
-        self.tau_ext = jac[:3].T @ f + jac[3:].T @ moment0
+        wrench = self._wrench
+        wrench[:3] = f
+        wrench[3:] = moment0
+        self.tau_ext = jac.T @ wrench
         self.contact_force = f
         self.in_contact = True
-        w = np.concatenate([r0.T @ f, r0.T @ moment0])
-        fn = float(np.linalg.norm(f))
+        w: F64 = (o0.rotation.T @ wrench.reshape(2, 3).T).T.reshape(6)  # both into tool0 axes
+        fn = math.sqrt(float(f @ f))
         if fn > self.max_contact_force:
             self.max_contact_force = fn
         if self.motors_on:

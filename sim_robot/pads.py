@@ -137,16 +137,17 @@ class PadContacts:
         assert half is not None
         pb = tmul(body.R, rel)
         nb = tmul(body.R, n)
-        k = max(range(3), key=lambda j: abs(nb[j]))
+        a0, a1, a2 = abs(nb[0]), abs(nb[1]), abs(nb[2])
+        k = 0 if a0 >= a1 and a0 >= a2 else (1 if a1 >= a2 else 2)
         s = -1.0 if nb[k] > 0.0 else 1.0
         depth = half[k] - s * pb[k]
         if depth <= 0.0 or depth >= half[k]:
             return None
-        r2 = 2.0 * self.r
+        r, r2 = self.r, 2.0 * self.r
         frac = 1.0
-        for j in range(3):
+        for j in (0, 1, 2):
             if j != k:
-                frac *= min(1.0, max(0.0, (half[j] - abs(pb[j]) + self.r) / r2))
+                frac *= min(1.0, max(0.0, (half[j] - abs(pb[j]) + r) / r2))
         if frac <= 0.0:
             return None
         return depth, frac, scale(column(body.R, k), s), p

@@ -2,13 +2,16 @@
 
 `EgmProbe` binds a UDP port, receives the robot's feedback and replies to its source address,
 like abb-robot-client does. `spawn_sim` starts `python -m sim_robot` as a separate process and
-waits for its `READY` line. Not used by the sim itself.
+waits for its `READY` line. `CellProbe` plays the sensor side of every arm of a cell in
+lockstep. Not used by the sim itself.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import select
+import signal
 import socket
 import subprocess
 import sys
@@ -125,3 +128,58 @@ def spawn_sim(
     proc.kill()
     out, err = proc.communicate()
     raise RuntimeError(f"sim did not get ready: rc={proc.returncode} {out} {err}")
+
+
+class CellProbe:
+    """A sim serving a cell of n arms, started on consecutive ports, driven one cycle at a time:
+    `step` sends one command per arm and returns every arm's next feedback. With `truth`, the
+    sim's ground truth (sim_robot/truth_log.py) is read back by `finish`."""
+
+    def __init__(self, config: str | Path, n_arms: int, *args: str, truth: Path | None = None):
+        self.probes = probe_pair() if n_arms == 2 else [EgmProbe()]
+        self.truth = truth
+        extra = ("--truth", str(truth)) if truth is not None else ()
+        try:
+            self.proc = spawn_sim(config, self.probes[0].port, *args, *extra)
+        except Exception:
+            self.close()
+            raise
+        self.fbs = [self._recv(p) for p in self.probes]
+
+    @staticmethod
+    def _recv(probe: EgmProbe) -> RobotFeedback:
+        fb = probe.recv(timeout=10.0)
+        assert fb is not None, "the sim stopped sending"
+        return fb
+
+    @property
+    def t(self) -> float:
+        """The robot's clock [s] (the first arm's `tm`)."""
+        return (self.fbs[0].time_ms or 0) / 1000.0
+
+    def step(self, commands: list[dict[str, F64]]) -> list[RobotFeedback]:
+        for probe, fields in zip(self.probes, commands, strict=True):
+            probe.send(**fields)
+        self.fbs = [self._recv(p) for p in self.probes]
+        return self.fbs
+
+    def finish(self) -> tuple[dict[str, object], dict[str, F64]]:
+        """SIGTERM, wait, and the ground truth's summary and arrays (empty without `truth`)."""
+        self.proc.send_signal(signal.SIGTERM)
+        _, err = self.proc.communicate(timeout=60)
+        assert self.proc.returncode == 0, err
+        self.close()
+        if self.truth is None:
+            return {}, {}
+        summary = json.loads((self.truth / "sim_truth.json").read_text())
+        with np.load(self.truth / "sim_truth.npz") as data:
+            arrays = {k: data[k] for k in data.files}
+        return summary, arrays
+
+    def close(self) -> None:
+        proc = getattr(self, "proc", None)
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        for probe in self.probes:
+            probe.close()

@@ -2,6 +2,8 @@
 
 Each test binds a port (the service's side), starts the sim pointed at it (lockstep unless the
 test is about wall-clock behaviour), and plays the sensor with `forceplan.sim_robot.probe.EgmProbe`.
+The sim runs the ideal world (`--ideal-world`): the hand calculations use the drawing's plane
+and no EGM dead time.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ class Sim:
     def __init__(self, tmp: Path, overrides: dict[str, Any] | None, *args: str) -> None:
         self.cfg = write_config(tmp / "cell.toml", overrides)
         self.probe = EgmProbe()
-        self.proc = spawn_sim(self.cfg, self.probe.port, *args)
+        self.proc = spawn_sim(self.cfg, self.probe.port, "--ideal-world", *args)
 
     def first(self) -> RobotFeedback:
         fb = self.probe.recv(timeout=10.0)
