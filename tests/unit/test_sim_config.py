@@ -10,7 +10,8 @@ import pytest
 
 from forceplan.adapters.cellfile import ConfigError
 from forceplan.sim_robot.config import load_config, parse_config
-from forceplan.sim_robot.scenarios import EXP1, load_raw
+from forceplan.sim_robot.scenarios import EXP1, EXP2, EXP3, load_raw
+from forceplan.sim_robot.world_config import effective_truth
 
 
 def _parse(mutate: Any) -> None:
@@ -57,3 +58,49 @@ def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
     bad.write_text("[sim\n")
     with pytest.raises(ConfigError):
         load_config(bad)
+
+
+@pytest.mark.parametrize("path", [EXP2, EXP3])
+def test_the_two_arm_files_load(path: Path) -> None:
+    cfg, _ = load_config(path)
+    assert [a.egm_port for a in cfg.cell.arms] == [6511, 6512]
+    assert all(a.j23_coupled for a in cfg.cell.arms)
+    assert cfg.cell.object is not None and cfg.cell.holder is not None
+    assert cfg.sim.truth is not None and cfg.sim.truth.enabled
+    assert cfg.sim.truth.egm_dead_time_s == pytest.approx(0.016)
+    assert (cfg.cell.fixture is not None) == (path == EXP2)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "field"),
+    [
+        (lambda r: r["cell"]["object"].pop("size"), "cell.object"),
+        (lambda r: r["cell"]["object"].update(diameter=0.2), "cell.object"),
+        (lambda r: r["cell"]["object"].update(mass=float("nan")), "cell.object.mass"),
+        (lambda r: r["cell"]["fixture"].update(stroke=-0.01), "cell.fixture.stroke"),
+        (lambda r: r["cell"]["holder"].update(height=1.0), "cell.holder.height"),
+        (lambda r: r["cell"].pop("object"), "needs an object"),
+        (lambda r: r["sim"]["object"]["pad"].update(stiffness=0.0), "sim.object.pad.stiffness"),
+        (lambda r: r["sim"]["object"]["fixture"].update(jam=1), "sim.object.fixture.jam"),
+        (lambda r: r["sim"]["truth"]["holder_error"].update(rpy=[0.0, 0.0, 2.0]), "holder_error"),
+        (lambda r: r["sim"]["truth"].update(egm_dead_time_s=0.5), "egm_dead_time_s"),
+        (lambda r: r["sim"]["truth"]["base_error"]["rob2"].update(xyz=[0.1, 0, 0]), "rob2"),
+    ],
+)
+def test_a_broken_two_arm_file_names_the_field(mutate: Any, field: str) -> None:
+    raw = copy.deepcopy(load_raw(EXP2))
+    mutate(raw)
+    with pytest.raises(ConfigError) as exc:
+        parse_config(raw, EXP2.parent)
+    assert field in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_the_ideal_world_flag_and_key_turn_the_errors_off() -> None:
+    cfg, _ = load_config(EXP2)
+    assert effective_truth(cfg.sim.truth, ideal=True).egm_dead_time_s == 0.0
+    off = effective_truth(
+        cfg.sim.truth.model_copy(update={"enabled": False}) if cfg.sim.truth else None
+    )
+    assert off.base_error == {} and off.egm_dead_time_s == 0.0
+    assert effective_truth(None).egm_dead_time_s == pytest.approx(0.016)  # absent: defaults

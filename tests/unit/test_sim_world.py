@@ -4,6 +4,7 @@ holder, the fixed part, and the true cell against the drawing. Hand calculations
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -11,6 +12,7 @@ import pytest
 
 from forceplan.sim_robot.body import RigidBody
 from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.config import load_config
 from forceplan.sim_robot.fixture import BOTTOM, SLIDING, STOP, SlotFixture
 from forceplan.sim_robot.motion import SimpleCommand
 from forceplan.sim_robot.pads import PadContacts, PadFrame
@@ -265,3 +267,20 @@ def test_the_ball_is_held_and_falls_when_released() -> None:
     _hold(cell, grasp_targets(rot, lift, r + 0.01), 0.6)
     assert world.last is None and world.dropped
     assert world.body.p[2] < c0[2] + 0.002
+
+
+@pytest.mark.parametrize("path", [EXP2, EXP3])
+def test_the_pads_keep_the_papers_exp2_exp3_gains_stable_at_25_hz(path: Path) -> None:
+    """K_p = 0.015, K_i = 1 in mm/N and mm/(N s): on the configured pad (the ball's pressure
+    stiffness in series for exp3) the discrete force loop contracts, |1 − k_i k_f T/(1 + k_p
+    k_f)| < 1, and it stays stable with the robot one outer step behind (a < 1, 2a + b < 2)."""
+    cfg, _ = load_config(path)
+    assert cfg.sim.object is not None and cfg.cell.object is not None
+    kf = cfg.sim.object.pad.stiffness
+    if cfg.cell.object.kind == "sphere":
+        k_ball = cfg.sim.object.ball.pressure_pa * math.pi * (cfg.cell.object.diameter or 0.0)
+        kf = 1.0 / (1.0 / kf + 1.0 / k_ball)
+    kp, ki, period = 1.5e-5, 1e-3, 0.04
+    a, b = kp * kf, ki * kf * period
+    assert abs(1.0 - b / (1.0 + a)) < 1.0
+    assert a < 1.0 and 2.0 * a + b < 2.0
