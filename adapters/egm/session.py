@@ -32,7 +32,9 @@ Who may become the robot: a session ("first", "new_peer", "restart") opens only 
 forward by at most ``max_tm_step_ms`` and, with ``require_ready``, motors on and the MCI
 running. Until then each datagram
 is dropped as "admitting" (or "implausible" when it fails a check), so a stranger's datagram
-never opens a session, never receives a reply and never moves the arm.
+never opens a session, never receives a reply and never moves the arm. Each would-be robot is
+counted on its own (up to :data:`MAX_CANDIDATES` addresses), so a stranger's datagrams in
+between cannot hold the real robot's admission back.
 
 Age estimate for ``max_age``: ``offset = now_ms - tm`` is tracked as a running minimum (the
 fastest delivery seen, allowed to creep up by ``drift_allowance`` ms per ms to follow clock
@@ -84,6 +86,8 @@ Address = tuple[Any, ...]
 
 _U32: Final = 2**32
 _HALF: Final = 2**31
+MAX_CANDIDATES: Final = 64
+"""Would-be robots tracked at once during admission (least recently heard dropped first)."""
 
 
 # --------------------------------------------------------------------------- events
@@ -288,8 +292,9 @@ class SensorSession:
         self.max_tm_step_ms = max_tm_step_ms
         self.gaps = 0
         """Robot datagrams missing in sequence gaps (accepted sessions only)."""
-        # (address, plausible feedbacks in a row, last seqno, last tm) of a would-be robot
-        self._candidate: tuple[Address, int, int, int | None] | None = None
+        # Would-be robots: address -> (plausible feedbacks in a row, last seqno, last tm). Kept
+        # per address, so that a stranger's datagrams cannot reset the real robot's count.
+        self._candidates: dict[Address, tuple[int, int, int | None]] = {}
 
     @property
     def drops(self) -> Counter[str]:
@@ -387,24 +392,24 @@ class SensorSession:
     def _admission(self, fb: RobotFeedback, addr: Address) -> tuple[str, str] | None:
         """None when `fb` completes the admission of a new session from `addr`; otherwise
         the drop reason and detail."""
+        previous = self._candidates.pop(addr, None)
         problem = _implausible(fb) if self.require_ready else None
         if problem is not None:
-            self._candidate = None
             return "implausible", problem
         count = 1
-        if self._candidate is not None:
-            c_addr, c_count, c_seqno, c_tm = self._candidate
+        if previous is not None:
+            c_count, c_seqno, c_tm = previous
             step = None if fb.time_ms is None or c_tm is None else (fb.time_ms - c_tm) % _U32
-            if (
-                c_addr == addr
-                and fb.seqno == (c_seqno + 1) % _U32
-                and (step is None or 0 < step <= self.max_tm_step_ms)
+            if fb.seqno == (c_seqno + 1) % _U32 and (
+                step is None or 0 < step <= self.max_tm_step_ms
             ):
                 count = c_count + 1
         if count < self.admit_after:
-            self._candidate = (addr, count, fb.seqno, fb.time_ms)
+            if len(self._candidates) >= MAX_CANDIDATES:  # the least recently heard goes
+                del self._candidates[next(iter(self._candidates))]
+            self._candidates[addr] = (count, fb.seqno, fb.time_ms)
             return "admitting", f"{count} of {self.admit_after} plausible feedbacks"
-        self._candidate = None
+        self._candidates.clear()
         return None
 
     def _stale_age(self, fb: RobotFeedback, now: float) -> float | None:

@@ -32,6 +32,9 @@ from forceplan.service.core.wrench import ToolLoad, WrenchProcessor
 log = logging.getLogger("forceplan.cycle")
 
 RESTING = frozenset({State.IDLE, State.DONE, State.FAULT})
+# A task starts only on a robot session heard steadily this long (robot time): a burst of
+# datagrams from a stranger that got itself admitted never starts a task.
+SESSION_SETTLE_S = 1.0
 
 
 class CommandRefused(Exception):  # noqa: N818 (a refusal, not an error)
@@ -103,6 +106,7 @@ class ArmCycle:
         )
         self.task = SurfaceTask(arm, config, self.law, self.sensing, self.actuator, self.supervisor)
         self.epoch: int | None = None
+        self._steady_since: float | None = None  # robot time the feedback became continuous
         self.last_t = 0.0
         self.normal_force = 0.0
         self.pending_retract = False  # feedback was lost in contact: retract when it is back
@@ -146,10 +150,12 @@ class ArmCycle:
         return ArmStep(self.actuator.target(), self._record(s, outer))
 
     def feedback_lost(self) -> None:
-        """The robot went silent. In contact nothing can be commanded now, so the retract
-        is owed: it runs first when feedback comes back."""
+        """The robot went silent. In a task it faults; in contact nothing can be commanded
+        now, so the retract is owed: it runs first when feedback comes back. Idle or done,
+        the robot holds what it held and nothing changes."""
+        self._steady_since = None
         state = self.supervisor.state
-        if state is State.FAULT:
+        if state in RESTING:
             return
         self.pending_retract = state in IN_CONTACT or state is State.RETRACT
         self.counters["faults"] += 1
@@ -162,14 +168,20 @@ class ArmCycle:
             if self.epoch is not None:
                 self.counters["robot_sessions"] += 1
             self.epoch = s.epoch
+            self._steady_since = s.t
             self.actuator.hold(s)
             if self.supervisor.state not in RESTING:
                 self.task.fault("the robot started a new session mid-task", s)
+        if self._steady_since is None:
+            self._steady_since = s.t
         if self.pending_retract and s.motors_on and s.mode is RobotMode.RUNNING:
             self.pending_retract = False
             reason = self.supervisor.fault_reason or "feedback lost"
             self.actuator.hold(s)
-            self.task.enter(Retract(self.task, s, State.FAULT), f"feedback back: {reason}", s.t)
+            if self.task.may_touch(s):
+                self.task.enter(Retract(self.task, s, State.FAULT), f"feedback back: {reason}", s.t)
+            else:  # e.g. another robot session, away from the surface: nothing to retract
+                log.warning("%s: feedback back off the surface: holding (%s)", self.name, reason)
 
     def _watch(self, s: ArmState) -> None:
         """The checks run on every robot cycle, not only at outer steps."""
@@ -220,7 +232,12 @@ class ArmCycle:
             elif state in (State.IDLE, State.DONE):
                 self.task.enter(Holding(State.DONE), "stop requested", s.t)
             # A retract in progress finishes first; a fault stays until acknowledged.
-        elif self._start_requested and state in (State.IDLE, State.DONE):
+        elif (
+            self._start_requested
+            and state in (State.IDLE, State.DONE)
+            and self._steady_since is not None
+            and s.t - self._steady_since >= SESSION_SETTLE_S
+        ):
             self._start_requested = False
             self.task.start(s)
 

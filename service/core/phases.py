@@ -284,6 +284,13 @@ class SurfaceTask:
             self.actuator.hold(s)
             self.enter(Holding(State.FAULT), reason, s.t)
 
+    def may_touch(self, s: ArmState) -> bool:
+        """Whether the tool may be on the surface: within the approach clearance of the plane,
+        or pressing harder than the contact threshold."""
+        approach = self.config.task.approach
+        height = float((s.x - self.start_point) @ self.normal)
+        return height < approach.clearance or s.normal_force > approach.contact_force
+
     def force_motion(self, tau: float, s: ArmState, dt: float, *, feedforward: bool) -> Reference:
         """The paper's eq. 22–24: x_d = x_0(τ) + R_task x_f(e_F)."""
         sample = self.path(tau)
