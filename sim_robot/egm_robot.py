@@ -33,10 +33,12 @@ class EgmUdpTransport:
         self.sessions: list[RobotSession] = []
         self._drops: Counter[str] = Counter()
         try:
-            for host, port in self.sensors:
+            for arm, (host, port) in zip(cfg.cell.arms, self.sensors, strict=True):
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 self.socks.append(s)
-                s.bind(("0.0.0.0" if host not in ("127.0.0.1", "localhost") else host, 0))
+                # The robot sends from the port its [cell.arms] robot_address names, if any.
+                local = arm.robot.port or 0
+                s.bind(("0.0.0.0" if host not in ("127.0.0.1", "localhost") else host, local))
                 s.setblocking(False)
                 addr = (socket.gethostbyname(host), port)
                 self.sessions.append(RobotSession(sensor_addr=addr))

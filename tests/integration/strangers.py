@@ -8,16 +8,18 @@ stranger is a target the real robot did not get.
 
 from __future__ import annotations
 
+import ast
+import json
 import os
 import re
 import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 
@@ -164,3 +166,31 @@ def with_robot_address(config: Path, address: str, folder: Path) -> Path:
 
 def exited(processes: Sequence[subprocess.Popen[str]]) -> list[int | None]:
     return [p.poll() for p in processes]
+
+
+def wait_progress(
+    log: Path, done: Callable[[dict[str, Any]], bool], timeout: float = 60.0
+) -> dict[str, Any]:
+    """The first progress line (`--progress-json`, per arm) in the daemon's log for which
+    `done` is true; fails after `timeout` s."""
+    deadline = time.monotonic() + timeout
+    seen = 0
+    while time.monotonic() < deadline:
+        lines = log.read_text().splitlines()
+        for line in lines[seen:]:
+            if line.startswith('{"progress"'):
+                arms: dict[str, Any] = json.loads(line)["progress"]
+                if done(arms):
+                    return arms
+        seen = len(lines)
+        time.sleep(0.05)
+    raise AssertionError(f"no progress line in {log} satisfied the condition in {timeout} s")
+
+
+def exit_drops(log_text: str, arm: str = "rob1") -> dict[str, int]:
+    """The drop counters of the daemon's exit line (`rob1: N cycles; dropped {...}; ...`)."""
+    found = re.search(rf"{arm}: \d+ cycles; dropped (\{{.*?\}}|nothing);", log_text)
+    assert found, "the daemon logged no exit line"
+    text = found.group(1)
+    drops: dict[str, int] = {} if text == "nothing" else ast.literal_eval(text)
+    return drops
