@@ -75,12 +75,17 @@ class ArmSensing:
         self._force = np.zeros(3)
         self._force_t: float | None = None
         self._tare_requested = False
+        self._epoch: int | None = None
 
     def request_tare(self) -> None:
         """Take the next valid sample as the sensor's bias (at rest, out of contact)."""
         self._tare_requested = True
 
     def sense(self, robot: RobotState) -> ArmState:
+        if robot.epoch != self._epoch:  # a new robot session: no force of its own seen yet
+            self._epoch = robot.epoch
+            self.wrench.restart_filter()
+            self._force_t = None
         q = np.asarray(robot.joints, dtype=float)
         tool0 = self.kinematics.tool0_pose(q)
         R_world_sensor = np.asarray(tool0.rotation)

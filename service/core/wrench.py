@@ -159,6 +159,11 @@ class WrenchProcessor:
         self._last_t = now
         return self._y.copy()
 
+    def restart_filter(self) -> None:
+        """Forget the filter state, keep the bias: the next sample passes unfiltered (a new
+        robot session: the last one's force says nothing about this one)."""
+        self._y = None
+
     def reset(self) -> None:
         """Forget the bias and the filter state (back to as constructed)."""
         self._bias = np.zeros(6)

@@ -187,6 +187,15 @@ def wait_progress(
     raise AssertionError(f"no progress line in {log} satisfied the condition in {timeout} s")
 
 
+def robot_time_passes(log: Path, seconds: float, timeout: float = 60.0) -> float:
+    """Wait until the daemon has stepped `seconds` of robot time beyond its newest progress
+    line (a loaded machine may stall the sim; robot time is what the physics sees)."""
+    lines = [line for line in log.read_text().splitlines() if line.startswith('{"progress"')]
+    since = json.loads(lines[-1])["progress"]["rob1"]["t"] if lines else 0.0
+    arms = wait_progress(log, lambda arms: arms["rob1"]["t"] >= since + seconds, timeout)
+    return float(arms["rob1"]["t"])
+
+
 def exit_drops(log_text: str, arm: str = "rob1") -> dict[str, int]:
     """The drop counters of the daemon's exit line (`rob1: N cycles; dropped {...}; ...`)."""
     found = re.search(rf"{arm}: \d+ cycles; dropped (\{{.*?\}}|nothing);", log_text)

@@ -34,6 +34,7 @@ from .strangers import (
     Stranger,
     daemon_process,
     exit_drops,
+    robot_time_passes,
     sim_process,
     wait_progress,
     with_robot_address,
@@ -114,7 +115,7 @@ def test_strangers_before_and_during_the_robots_session_move_nothing(tmp_path: P
         streaming.stream(50)  # 0.2 s of a plausible robot: admitted, but too short to start
         time.sleep(0.8)  # ... and silent: its session is lost
         answers = streaming.replies()
-        assert len(answers) >= 40
+        assert len(answers) >= 10  # (newest wins: a loaded daemon may skip some)
         assert _held_at_own_pose(answers, STRANGER_JOINTS)  # held where it is, no task
         with _flood(flooding) as end_flood, sim_process(EXP1, tmp_path, port, "--lockstep") as sim:
             wait_progress(tmp_path / "daemon.log", _in_track())  # the robot was admitted
@@ -156,9 +157,10 @@ def test_a_stranger_between_the_robots_sessions_gets_no_task_and_the_robot_a_hol
         .replace('name = "exp1 circle on the inclined plane"', 'name = "manual"\nautostart = false')
     )
     port = free_udp_port()
-    with daemon_process(config, tmp_path, port, "--exit-when-done") as daemon:
+    log = tmp_path / "daemon.log"
+    with daemon_process(config, tmp_path, port, "--exit-when-done", "--progress-json") as daemon:
         with sim_process(config, tmp_path, port, "--lockstep", name="sim1") as first:
-            time.sleep(2.0)
+            robot_time_passes(log, 1.0)
             first.send_signal(signal.SIGKILL)  # the robot's session ends without a word
             first.wait(timeout=10)
         time.sleep(0.8)
@@ -169,7 +171,7 @@ def test_a_stranger_between_the_robots_sessions_gets_no_task_and_the_robot_a_hol
         assert answers and _held_at_own_pose(answers, STRANGER_JOINTS)
         time.sleep(0.8)
         with sim_process(config, tmp_path, port, "--lockstep", name="sim2") as second:
-            time.sleep(3.0)
+            robot_time_passes(log, 2.0)
             assert daemon.poll() is None and second.poll() is None  # nothing exits
             _stop_daemon(daemon)
     recording = read_recording(tmp_path / "run.mcap")

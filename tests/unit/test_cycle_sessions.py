@@ -61,8 +61,9 @@ def test_feedback_lost_in_contact_and_back_off_the_surface_holds() -> None:
     robot.epoch = 2  # a restarted robot (or a stranger) 60 mm above the surface
     far = _robot(height=0.06)
     robot.q = far.q.copy()
-    robot.t += 2.0
+    robot.t += 0.004  # a link's clock goes on one cycle after the last session's
     back = robot.step().record
+    assert abs(back.f[2]) < 0.1  # its own force, not the filtered end of the last session's
     assert back.state is State.FAULT
     assert np.allclose(back.q_d, back.q, atol=1e-9)
     outputs = robot.run(2.0)
