@@ -75,6 +75,7 @@ class Daemon:
         self._shutdown_robot_t: float | None = None
         self._ran_task = False
         self._recorder: Recorder | None = None
+        self._robot_t = 0.0  # robot time of the newest step
         self.recording_path = options.out_dir / "run.mcap"
 
     @property
@@ -108,8 +109,8 @@ class Daemon:
 
     def _operator_event(self, kind: str, detail: str) -> None:
         if self._recorder is not None:
-            t = max((arm.last_t for arm in self.cell.arms.values()), default=0.0)
-            self._recorder.write_event(t, "cell", kind, detail)
+            # The loop's robot time: a loaded task's fresh arms have not stepped yet.
+            self._recorder.write_event(self._robot_t, "cell", kind, detail)
 
     def request_shutdown(self) -> None:
         self._stopping.set()
@@ -212,6 +213,7 @@ class Daemon:
             have_feedback = True
             self.control.cycles += 1
             steps = self.cell.step(states)
+            self._robot_t = max(step.record.t for step in steps.values())
             for name, step in steps.items():
                 self.links[name].send(step.target)
             arrivals = [a for a in (link.arrival_time() for link in self.links.values()) if a]
