@@ -133,10 +133,10 @@ def test_strangers_before_and_during_the_robots_session_move_nothing(tmp_path: P
     assert [p for _, p in sessions] == [str(streaming.port), sim_port]
     starts = [e.t for e in recording.events if e.kind == "idle->approach"]
     assert len(starts) == 1 and starts[0] >= sessions[-1][0] + 1.0  # only on the sim, once steady
-    sim = _after(recording.cycles["rob1"], sessions[-1][0])
-    assert np.abs(sim.q_d[0] - sim.q[0]).max() < HOLD_RAD  # its first target: a hold
-    assert np.abs(sim.q[0] - SIM_JOINTS).max() < 1e-3
-    assert np.abs(sim.q_d - sim.q).max() < NEAR_RAD  # never a target computed for a stranger
+    robot = _after(recording.cycles["rob1"], sessions[-1][0])
+    assert np.abs(robot.q_d[0] - robot.q[0]).max() < HOLD_RAD  # its first target: a hold
+    assert np.abs(robot.q[0] - SIM_JOINTS).max() < 1e-3
+    assert np.abs(robot.q_d - robot.q).max() < NEAR_RAD  # never a target computed for a stranger
     # Every stranger datagram was counted: lone and flooding ones while admitting or as
     # foreign_peer during the sim's session; the first ADMIT_AFTER − 1 of each admitted session.
     drops = exit_drops(log)

@@ -30,6 +30,10 @@ def _robot(height: float = 0.03) -> FakeRobot:
     return FakeRobot(controller, solution.q)
 
 
+def _state(robot: FakeRobot) -> State:
+    return robot.controller.state
+
+
 def _transitions(robot: FakeRobot) -> list[tuple[State, State]]:
     return [(t.source, t.target) for t in robot.controller.supervisor.take_transitions()]
 
@@ -37,25 +41,25 @@ def _transitions(robot: FakeRobot) -> list[tuple[State, State]]:
 def test_a_short_session_never_starts_the_task() -> None:
     robot = _robot()
     robot.run(SESSION_SETTLE_S * 0.8)  # a stranger's burst that got itself admitted
-    assert robot.controller.state is State.IDLE
+    assert _state(robot) is State.IDLE
     robot.controller.feedback_lost()  # ... and went quiet: idle, nothing to fault
-    assert robot.controller.state is State.IDLE
+    assert _state(robot) is State.IDLE
     robot.epoch = 2  # the real robot, somewhere else
     robot.q = robot.q + np.array([0.05, -0.03, 0.02, 0.0, 0.0, 0.0])
     robot.t += 1.0
     first = robot.step().record
     assert np.allclose(first.q_d, first.q, atol=1e-9)  # a hold at its own pose
     robot.run(SESSION_SETTLE_S * 0.8)
-    assert robot.controller.state is State.IDLE  # the new session has not settled yet
+    assert _state(robot) is State.IDLE  # the new session has not settled yet
     robot.run(SESSION_SETTLE_S * 0.4)
-    assert robot.controller.state is State.APPROACH
+    assert _state(robot) is State.APPROACH
     assert _transitions(robot) == [(State.IDLE, State.APPROACH)]
 
 
 def test_feedback_lost_in_contact_and_back_off_the_surface_holds() -> None:
     robot = _robot()
     robot.run(12.0)
-    assert robot.controller.state is State.TRACK
+    assert _state(robot) is State.TRACK
     robot.controller.feedback_lost()
     assert robot.controller.pending_retract
     robot.epoch = 2  # a restarted robot (or a stranger) 60 mm above the surface
@@ -82,4 +86,4 @@ def test_feedback_lost_in_contact_and_back_in_a_new_session_on_the_surface_retra
     robot.run(0.5)
     assert np.linalg.norm(robot.contact_force_world()) < 0.5
     robot.run(2.0)
-    assert robot.controller.state is State.FAULT
+    assert _state(robot) is State.FAULT

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from forceplan.adapters.egm import (
@@ -19,17 +21,28 @@ STRANGER = ("10.0.0.2", 50001)
 Q = np.array([1.0, 0.0, 0.0, 0.0])
 
 
-def _feedback(robot: RobotSession, now: float, **state: MotorState | MciState) -> bytes:
+def _feedback(
+    robot: RobotSession,
+    now: float,
+    *,
+    motor_state: MotorState = MotorState.ON,
+    mci_state: MciState = MciState.RUNNING,
+) -> bytes:
     return robot.build_feedback(
-        now, joints=np.zeros(6), tcp_position=[0.5, 0, 1], tcp_quaternion=Q, **state
-    )  # type: ignore[arg-type]  # the states are the two enum keyword arguments
+        now,
+        joints=np.zeros(6),
+        tcp_position=[0.5, 0, 1],
+        tcp_quaternion=Q,
+        motor_state=motor_state,
+        mci_state=mci_state,
+    )
 
 
 def _sensor() -> SensorSession:
     return SensorSession(admit_after=3, require_ready=True)
 
 
-def _started(events: list[object]) -> bool:
+def _started(events: Sequence[object]) -> bool:
     return any(isinstance(event, SessionStarted) for event in events)
 
 
