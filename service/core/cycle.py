@@ -12,22 +12,18 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from forceplan.service.config import ExperimentConfig
-from forceplan.service.core.actuation import ArmActuator
-from forceplan.service.core.kinematics import ArmKinematics
+from forceplan.service.core.arm import make_arm_parts
 from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.phases import Holding, Retract, SurfaceTask
 from forceplan.service.core.robot import ArmTarget, FloatArray, RobotMode, RobotState
-from forceplan.service.core.sensing import ArmSensing, ArmState
-from forceplan.service.core.supervisor import IN_CONTACT, State, Supervisor
-from forceplan.service.core.wrench import ToolLoad, WrenchProcessor
+from forceplan.service.core.sensing import ArmState
+from forceplan.service.core.supervisor import IN_CONTACT, State
 
 log = logging.getLogger("forceplan.cycle")
 
@@ -61,6 +57,7 @@ class StepRecord:
     f_d: FloatArray
     e_f: FloatArray
     x_f: FloatArray
+    extra: dict[str, float] = field(default_factory=dict)  # named scalars of a task
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -73,22 +70,14 @@ class ArmCycle:
     """One arm: sensing, its task's phases with the PI law, actuation, and safety."""
 
     def __init__(self, config: ExperimentConfig, arm: str) -> None:
-        arm_config = config.cell.arm(arm)
-        tool = config.cell.tool
         self.name = arm
         self.config = config
-        self.counters: Counter[str] = Counter()
-        base = pin.SE3(pin.rpy.rpyToMatrix(*arm_config.base_rpy), np.array(arm_config.base_xyz))
-        tcp = pin.SE3(pin.rpy.rpyToMatrix(*tool.tcp_rpy), np.array(tool.tcp_xyz))
-        self.kinematics = ArmKinematics(config.urdf_path, base=base, tcp=tcp)
-        wrench = WrenchProcessor(
-            ToolLoad(mass=tool.mass, com=np.array(tool.com_xyz, dtype=float)),
-            cutoff_hz=config.controller.wrench_cutoff_hz,
-        )
-        self.sensing = ArmSensing(
-            self.kinematics, tcp.translation.copy(), tcp.rotation.copy(), wrench, self.counters, arm
-        )
-        self.supervisor = Supervisor(arm, config.safety)
+        parts = make_arm_parts(config, arm)
+        self.counters = parts.counters
+        self.kinematics = parts.kinematics
+        self.sensing = parts.sensing
+        self.supervisor = parts.supervisor
+        self.actuator = parts.actuator
         controller = config.controller
         self.divider = controller.divider
         self.law = ForceLaw(
@@ -96,13 +85,6 @@ class ArmCycle:
             controller.gain_vector("ki"),
             np.array(controller.force_axes, dtype=float),
             config.safety.max_correction,
-        )
-        self.actuator = ArmActuator(
-            self.kinematics,
-            self.supervisor,
-            config.safety,
-            controller.speed_feedforward,
-            self.counters,
         )
         self.task = SurfaceTask(arm, config, self.law, self.sensing, self.actuator, self.supervisor)
         self.epoch: int | None = None
@@ -131,6 +113,10 @@ class ArmCycle:
     @property
     def task_time(self) -> float:
         return self.task.task_time(self.last_t)
+
+    @property
+    def paused(self) -> bool:
+        return self.task.paused
 
     # -- the step -------------------------------------------------------------------------------
 
@@ -197,7 +183,8 @@ class ArmCycle:
             if exceeded:
                 self.task.fault(exceeded, s)
             elif s.force_age() > self.config.safety.force_timeout:
-                self.task.fault("force signal lost or stale", s)
+                why = f" ({s.force_problem})" if s.force_problem else ""
+                self.task.fault(f"force signal lost or stale{why}", s)
         if self.supervisor.state is State.FAULT:
             self.counters["faults"] += 1
 
@@ -276,6 +263,14 @@ class CellController:
     @property
     def resting(self) -> bool:
         return all(arm.state in RESTING for arm in self.arms.values())
+
+    def request_stop(self) -> None:
+        """Shutdown: every arm in contact retracts, then the cell holds."""
+        for arm in self.arms.values():
+            arm.request_stop()
+
+    def object_records(self) -> dict[str, StepRecord]:
+        return {}  # independent arms: no object
 
     # -- commands: each is checked first and changes nothing when refused ---------------------
 

@@ -3,7 +3,7 @@
 The robot is the clock: a step runs when every arm's state for the cycle has arrived. The
 daemon owns the links, the recorder, signals and shutdown; operator commands go through its
 `control` (`service.runtime.control.CellControl`), the control itself is the core's
-`CellController`.
+`Cell` (service.core.cell).
 """
 
 from __future__ import annotations
@@ -22,10 +22,12 @@ from pathlib import Path
 from forceplan.adapters.cellfile import validate
 from forceplan.service.analysis.telemetry import CycleRecord, Recorder
 from forceplan.service.config import ControllerConfig, ExperimentConfig
-from forceplan.service.core.cycle import ArmStep, CellController, StepRecord
+from forceplan.service.core.cell import Cell
+from forceplan.service.core.cycle import ArmStep, StepRecord
 from forceplan.service.core.robot import RobotState
 from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.control import CellControl
+from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
 
 log = logging.getLogger("forceplan.daemon")
@@ -68,6 +70,9 @@ class Daemon:
         self.options = options
         self.transport = options.transport or config.controller.transport
         self.links = self._make_links(config)
+        self.forces = {
+            arm: NetFtForce(source) for arm, source in config.controller.force_sources.items()
+        }
         self.control = CellControl(config, self._operator_event, self._link_drops)
         self.listeners: list[StateListener] = []
         self._stopping = asyncio.Event()
@@ -83,7 +88,7 @@ class Daemon:
         return self.control.config
 
     @property
-    def cell(self) -> CellController:
+    def cell(self) -> Cell:
         return self.control.cell
 
     def _make_links(self, config: ExperimentConfig) -> dict[str, RobotLink]:
@@ -105,7 +110,10 @@ class Daemon:
         return links
 
     def _link_drops(self, arm: str) -> dict[str, int]:
-        return self.links[arm].drops()
+        drops = self.links[arm].drops()
+        if arm in self.forces:
+            drops.update(self.forces[arm].drops())
+        return drops
 
     def _operator_event(self, kind: str, detail: str) -> None:
         if self._recorder is not None:
@@ -136,6 +144,8 @@ class Daemon:
         try:
             for link in self.links.values():
                 await link.open()
+            for force in self.forces.values():
+                await force.open()
             with Recorder(self.recording_path, meta=meta) as recorder, self._remote(loop):
                 self._recorder = recorder
                 self._announce_ready()
@@ -150,10 +160,12 @@ class Daemon:
                     "%s: %d cycles; dropped %s; counted %s",
                     name,
                     self.control.cycles,
-                    link.drops() or "nothing",
+                    self._link_drops(name) or "nothing",
                     counters or "nothing",
                 )
                 await link.close()
+            for force in self.forces.values():
+                force.close()
         faulted = any(arm.state is State.FAULT for arm in self.cell.arms.values())
         return 1 if faulted else 0
 
@@ -212,6 +224,8 @@ class Daemon:
                 continue
             have_feedback = True
             self.control.cycles += 1
+            for name, force in self.forces.items():
+                states[name] = force.apply(states[name])
             steps = self.cell.step(states)
             self._robot_t = max(step.record.t for step in steps.values())
             for name, step in steps.items():
@@ -220,6 +234,8 @@ class Daemon:
             latency = time.perf_counter() - min(arrivals, default=received)
             for name, step in steps.items():
                 recorder.write_cycle(_record(name, step.record, latency))
+            for name, record in self.cell.object_records().items():
+                recorder.write_cycle(_record(name, record, latency))
                 for listener in self.listeners:
                     listener(name, step.record)
             self._record_transitions(recorder)
@@ -257,8 +273,7 @@ class Daemon:
     def _begin_shutdown(self) -> None:
         log.info("shutdown requested: retracting any arm in contact, then holding")
         self._shutting_down = True
-        for arm in self.cell.arms.values():
-            arm.request_stop()
+        self.cell.request_stop()
 
     def _finished(self, steps: dict[str, ArmStep]) -> bool:
         resting = self.cell.resting
@@ -302,6 +317,7 @@ def _record(arm: str, out: StepRecord, latency: float) -> CycleRecord:
         x_f=out.x_f.tolist(),
         outer=out.outer,
         latency_s=latency,
+        extra=out.extra,
     )
 
 
