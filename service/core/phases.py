@@ -288,7 +288,7 @@ class SurfaceTask:
     def may_touch(self, s: ArmState) -> bool:
         """Whether the tool may be on the surface: within the approach clearance of the plane,
         or pressing harder than the contact threshold."""
-        approach = self.config.task.approach
+        approach = self.spec.approach
         height = float((s.x - self.start_point) @ self.normal)
         return height < approach.clearance or s.normal_force > approach.contact_force
 
