@@ -71,7 +71,8 @@ class ArmConfig(FileModel):
     base_xyz: Vec3 = (0.0, 0.0, 0.0)  # m, the arm's base in the cell (world) frame
     base_rpy: Vec3 = (0.0, 0.0, 0.0)  # rad
     egm_port: int = Field(ge=1, le=65535)  # the daemon's UDP port (EGM sensor side) for this arm
-    # The robot controller's address: datagrams from elsewhere are dropped and counted.
+    # The robot controller's address: datagrams from elsewhere are dropped and counted. Only
+    # a port pins one process (the sim then sends from it); a host admits any of its processes.
     robot_address: str = "127.0.0.1"
     # ABB measures axis 3 from the horizontal on parallel-linkage arms (IRB 2400): EGM joints
     # are then converted at the wire (adapters/egm/axes.py).
