@@ -16,8 +16,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from forceplan.service.analysis.report import print_report, report
 from forceplan import CONFIGS
+from forceplan.service.analysis.report import print_report, report
 from forceplan.service.processes import running_cell
 
 EXPERIMENTS = {"exp1": CONFIGS / "exp1_rigid_circle.toml"}
@@ -52,6 +52,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
         rate=options.outer_rate_hz,
         transport=options.transport,
         seed=options.seed,
+        sim_args=("--truth", str(out_dir)),  # the sim's ground truth beside the recording
     ) as cell:
         code = _follow(cell.daemon, cell.sim, console)
     if code != 0:
@@ -59,6 +60,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
     result = report(out_dir / "run.mcap", out_dir)
     print_report(result, console)
     console.print(f"recording: {out_dir / 'run.mcap'}; logs: {out_dir}/daemon.log, sim.log")
+    console.print(f"the sim's ground truth (never read by the service): {out_dir}/sim_truth.*")
     return code
 
 

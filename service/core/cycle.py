@@ -12,26 +12,25 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from forceplan.service.config import ExperimentConfig
-from forceplan.service.core.actuation import ArmActuator
-from forceplan.service.core.kinematics import ArmKinematics
+from forceplan.service.core.arm import make_arm_parts
 from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.phases import Holding, Retract, SurfaceTask
 from forceplan.service.core.robot import ArmTarget, FloatArray, RobotMode, RobotState
-from forceplan.service.core.sensing import ArmSensing, ArmState
-from forceplan.service.core.supervisor import IN_CONTACT, State, Supervisor
-from forceplan.service.core.wrench import ToolLoad, WrenchProcessor
+from forceplan.service.core.sensing import ArmState
+from forceplan.service.core.supervisor import IN_CONTACT, State
 
 log = logging.getLogger("forceplan.cycle")
 
 RESTING = frozenset({State.IDLE, State.DONE, State.FAULT})
+# A task starts only on a robot session heard steadily this long (robot time): a burst of
+# datagrams from a stranger that got itself admitted never starts a task.
+SESSION_SETTLE_S = 1.0
 
 
 class CommandRefused(Exception):  # noqa: N818 (a refusal, not an error)
@@ -58,6 +57,7 @@ class StepRecord:
     f_d: FloatArray
     e_f: FloatArray
     x_f: FloatArray
+    extra: dict[str, float] = field(default_factory=dict)  # named scalars of a task
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -70,22 +70,14 @@ class ArmCycle:
     """One arm: sensing, its task's phases with the PI law, actuation, and safety."""
 
     def __init__(self, config: ExperimentConfig, arm: str) -> None:
-        arm_config = config.cell.arm(arm)
-        tool = config.cell.tool
         self.name = arm
         self.config = config
-        self.counters: Counter[str] = Counter()
-        base = pin.SE3(pin.rpy.rpyToMatrix(*arm_config.base_rpy), np.array(arm_config.base_xyz))
-        tcp = pin.SE3(pin.rpy.rpyToMatrix(*tool.tcp_rpy), np.array(tool.tcp_xyz))
-        self.kinematics = ArmKinematics(config.urdf_path, base=base, tcp=tcp)
-        wrench = WrenchProcessor(
-            ToolLoad(mass=tool.mass, com=np.array(tool.com_xyz, dtype=float)),
-            cutoff_hz=config.controller.wrench_cutoff_hz,
-        )
-        self.sensing = ArmSensing(
-            self.kinematics, tcp.translation.copy(), tcp.rotation.copy(), wrench, self.counters, arm
-        )
-        self.supervisor = Supervisor(arm, config.safety)
+        parts = make_arm_parts(config, arm)
+        self.counters = parts.counters
+        self.kinematics = parts.kinematics
+        self.sensing = parts.sensing
+        self.supervisor = parts.supervisor
+        self.actuator = parts.actuator
         controller = config.controller
         self.divider = controller.divider
         self.law = ForceLaw(
@@ -94,15 +86,9 @@ class ArmCycle:
             np.array(controller.force_axes, dtype=float),
             config.safety.max_correction,
         )
-        self.actuator = ArmActuator(
-            self.kinematics,
-            self.supervisor,
-            config.safety,
-            controller.speed_feedforward,
-            self.counters,
-        )
         self.task = SurfaceTask(arm, config, self.law, self.sensing, self.actuator, self.supervisor)
         self.epoch: int | None = None
+        self._steady_since: float | None = None  # robot time the feedback became continuous
         self.last_t = 0.0
         self.normal_force = 0.0
         self.pending_retract = False  # feedback was lost in contact: retract when it is back
@@ -128,6 +114,10 @@ class ArmCycle:
     def task_time(self) -> float:
         return self.task.task_time(self.last_t)
 
+    @property
+    def paused(self) -> bool:
+        return self.task.paused
+
     # -- the step -------------------------------------------------------------------------------
 
     def step(self, robot: RobotState) -> ArmStep:
@@ -146,10 +136,12 @@ class ArmCycle:
         return ArmStep(self.actuator.target(), self._record(s, outer))
 
     def feedback_lost(self) -> None:
-        """The robot went silent. In contact nothing can be commanded now, so the retract
-        is owed: it runs first when feedback comes back."""
+        """The robot went silent. In a task it faults; in contact nothing can be commanded
+        now, so the retract is owed: it runs first when feedback comes back. Idle or done,
+        the robot holds what it held and nothing changes."""
+        self._steady_since = None
         state = self.supervisor.state
-        if state is State.FAULT:
+        if state in RESTING:
             return
         self.pending_retract = state in IN_CONTACT or state is State.RETRACT
         self.counters["faults"] += 1
@@ -162,14 +154,20 @@ class ArmCycle:
             if self.epoch is not None:
                 self.counters["robot_sessions"] += 1
             self.epoch = s.epoch
+            self._steady_since = s.t
             self.actuator.hold(s)
             if self.supervisor.state not in RESTING:
                 self.task.fault("the robot started a new session mid-task", s)
+        if self._steady_since is None:
+            self._steady_since = s.t
         if self.pending_retract and s.motors_on and s.mode is RobotMode.RUNNING:
             self.pending_retract = False
             reason = self.supervisor.fault_reason or "feedback lost"
             self.actuator.hold(s)
-            self.task.enter(Retract(self.task, s, State.FAULT), f"feedback back: {reason}", s.t)
+            if self.task.may_touch(s):
+                self.task.enter(Retract(self.task, s, State.FAULT), f"feedback back: {reason}", s.t)
+            else:  # e.g. another robot session, away from the surface: nothing to retract
+                log.warning("%s: feedback back off the surface: holding (%s)", self.name, reason)
 
     def _watch(self, s: ArmState) -> None:
         """The checks run on every robot cycle, not only at outer steps."""
@@ -185,7 +183,8 @@ class ArmCycle:
             if exceeded:
                 self.task.fault(exceeded, s)
             elif s.force_age() > self.config.safety.force_timeout:
-                self.task.fault("force signal lost or stale", s)
+                why = f" ({s.force_problem})" if s.force_problem else ""
+                self.task.fault(f"force signal lost or stale{why}", s)
         if self.supervisor.state is State.FAULT:
             self.counters["faults"] += 1
 
@@ -220,7 +219,12 @@ class ArmCycle:
             elif state in (State.IDLE, State.DONE):
                 self.task.enter(Holding(State.DONE), "stop requested", s.t)
             # A retract in progress finishes first; a fault stays until acknowledged.
-        elif self._start_requested and state in (State.IDLE, State.DONE):
+        elif (
+            self._start_requested
+            and state in (State.IDLE, State.DONE)
+            and self._steady_since is not None
+            and s.t - self._steady_since >= SESSION_SETTLE_S
+        ):
             self._start_requested = False
             self.task.start(s)
 
@@ -259,6 +263,14 @@ class CellController:
     @property
     def resting(self) -> bool:
         return all(arm.state in RESTING for arm in self.arms.values())
+
+    def request_stop(self) -> None:
+        """Shutdown: every arm in contact retracts, then the cell holds."""
+        for arm in self.arms.values():
+            arm.request_stop()
+
+    def object_records(self) -> dict[str, StepRecord]:
+        return {}  # independent arms: no object
 
     # -- commands: each is checked first and changes nothing when refused ---------------------
 
