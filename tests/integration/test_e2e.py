@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import json
+import math
 import signal
 import socket
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from forceplan.service.analysis.metrics import exp1_indexes
@@ -57,22 +60,39 @@ def egm_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, 
     return out, _demo(out)
 
 
-# exp1 as measured in lockstep, seed 1 (the demo's), after the core's reshape: e RMSE
-# 0.1061 mm, L∞ 0.1501 mm; e_fz RMSE 0.0842 N, L∞ 0.626 N — about 8× below the paper's row
-# (0.904 mm / 1.2708 mm, 0.5855 N / 1.8679 N), so the paper's row could not catch a regression.
-# The bounds are twice what we measure: the sim's world may soon get realistic errors (another
-# engineer's work) that raise them somewhat; more than 2× is a regression to look at.
-E_RMSE_MAX_MM = 0.22
-E_LINF_MAX_MM = 0.30
-E_FZ_RMSE_MAX_N = 0.17
-E_FZ_LINF_MAX_N = 1.25
-# A lower bound from the contact alone: e = ‖x − x_0‖ with x_0 on the undeformed plane, and
-# the probe sinks F/k into the k = 1e5 N/m contact. With F ≈ F_d(τ) = 1 + 9 (1 − e^(−τ/10 s))
-# N over the 60 s circle, RMS(F_d)/k = 0.0876 mm (mean 0.0850 mm), so e RMSE ≥ ≈ 0.088 mm
-# whatever the tracking; 0.07 mm leaves 20 % for the force error and the filter. (Measured:
-# e_n RMSE 0.0864 mm, the normal part, 1.4 % from that; e = √(e_n² + e_t²) = √(0.0864² +
-# 0.0615²) = 0.1061 mm with the in-plane tracking error e_t.)
-E_RMSE_MIN_MM = 0.07
+# exp1 in lockstep, seed 1 (the demo's), in the sim's real world ([sim.truth]): e RMSE
+# 0.5309 mm, L∞ 0.6575 mm; e_fz RMSE 0.2431 N, L∞ 1.6866 N; e_t RMSE 0.115 mm (README's table).
+# Before the real world landed e was 0.106 mm and e_fz 0.084 N, 8× below the paper's row
+# (0.904 mm, 0.5855 N RMSE): the paper's row could not catch a regression. Most of e is now the
+# plane's offset, which the service cannot see; that part is derived below (e_n), and what
+# the controller makes (e_t, e_fz) gets twice what we measure: the sim's world may get more
+# realistic errors, and more than 2× is a regression to look at.
+E_T_RMSE_MAX_MM = 0.23
+E_FZ_RMSE_MAX_N = 0.49
+E_FZ_LINF_MAX_N = 3.4
+
+
+def _expected_normal_error_mm(config: Path) -> float:
+    """RMS of e_n = (x − x_0)·n over the circle, from the file's [sim.truth] alone.
+
+    The tip rests on the true plane (point p_0 + Δp, normal R(rpy) n), sunk F_d/k into it
+    with k = stiffness × surface_stiffness_factor; x_0 runs on the drawn plane, so
+    e_n(τ) = n'·(p_0' − x_0(τ)) / (n'·n) − F_d(τ)/k. Circle (paper): x_0 = c + r (sin w,
+    cos φ cos w, sin φ cos w), w = 2πτ/60 s, r = 40 mm, φ = 43.5°; F_d = 1 + 9 (1 − e^(−τ/10 s))
+    N. exp1's file gives: offset n'·Δp = 0.572 mm, tilt |n' − n| = 1.33 mrad (±0.053 mm over
+    the circle), k = 1.5e5 N/m (0.007–0.067 mm sunk): e_n RMS = 0.518 mm."""
+    raw = tomllib.loads(config.read_text())
+    surface, truth = raw["cell"]["surface"], raw["sim"]["truth"]
+    n, p0 = np.array(surface["normal"]), np.array(surface["point"])
+    n_true = pin.rpy.rpyToMatrix(*truth["surface_error"]["rpy"]) @ n
+    p_true = p0 + np.array(truth["surface_error"]["xyz"])
+    k = raw["sim"]["contact"]["stiffness"] * truth["surface_stiffness_factor"]
+    tau = np.linspace(0.0, 60.0, 6001)
+    w, phi, r = 2 * np.pi * tau / 60.0, np.radians(43.5), 0.040
+    x_0 = p0 + r * np.stack([np.sin(w), np.cos(phi) * np.cos(w), np.sin(phi) * np.cos(w)], 1)
+    f_d = 1.0 + 9.0 * (1.0 - np.exp(-tau / 10.0))
+    e_n = (p_true - x_0) @ n_true / (n_true @ n) - f_d / k
+    return float(np.sqrt(np.mean(e_n**2))) * 1e3
 
 
 @pytest.mark.timeout(600)
@@ -82,8 +102,11 @@ def test_demo_exp1_fast_stays_near_what_we_measure(
     out, indexes = egm_demo
     print({name: (index["rmse"], index["linf"]) for name, index in indexes.items()})
     assert indexes["e"]["unit"] == "mm"
-    assert E_RMSE_MIN_MM <= indexes["e"]["rmse"] <= E_RMSE_MAX_MM
-    assert indexes["e"]["linf"] <= E_LINF_MAX_MM
+    e_n = _expected_normal_error_mm(CONFIGS / "exp1_rigid_circle.toml")
+    assert indexes["e_n"]["rmse"] == pytest.approx(e_n, rel=0.1)
+    assert indexes["e_t"]["rmse"] <= E_T_RMSE_MAX_MM
+    # e = √(e_n² + e_t²), the paper's index: within what the two bounds above allow.
+    assert 0.9 * e_n <= indexes["e"]["rmse"] <= math.hypot(1.1 * e_n, E_T_RMSE_MAX_MM)
     assert indexes["e_fz"]["rmse"] <= E_FZ_RMSE_MAX_N
     assert indexes["e_fz"]["linf"] <= E_FZ_LINF_MAX_N
     for name in ("exp1_force.png", "exp1_xyz.png", "exp1_position_error.png", "run.mcap"):

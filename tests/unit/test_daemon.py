@@ -250,6 +250,7 @@ def test_robot_silence_mid_track_faults_and_retracts_when_feedback_returns(
     assert "feedback lost" in back.detail
     assert np.linalg.norm(link.robot.contact_force_world()) == 0.0  # off the surface
     assert _arm(daemon).supervisor.fault_reason == "robot feedback lost (watchdog)"
+    assert _arm(daemon).counters["faults"] == 1  # one fault, its retract is part of it
 
 
 def test_mci_error_mid_track_faults_on_that_robot_cycle_and_holds(tmp_path: Path) -> None:
@@ -273,3 +274,4 @@ def test_mci_error_mid_track_faults_on_that_robot_cycle_and_holds(tmp_path: Path
     assert table.t[last] == pytest.approx(link.failed_at)
     assert table.state[last] == "fault"
     assert np.array_equal(table.q_d[last], table.q[last])
+    assert _arm(daemon).counters["faults"] == 1

@@ -241,3 +241,11 @@ def test_supervisor_rate_limits_and_checks_workspace() -> None:
         (State.APPROACH, State.FAULT, "boom"),
     ]
     assert sup.fault_reason == "boom"
+
+
+def test_the_force_limit_is_exceeded_only_above_it() -> None:
+    """exp1's max_force = 40 N: 40 N itself is allowed, anything above retracts and faults."""
+    sup = Supervisor("rob1", load_experiment(CONFIG).safety)
+    assert sup.force_exceeded(40.0) is None
+    assert sup.force_exceeded(39.9) is None
+    assert sup.force_exceeded(40.0001) == "normal force 40.0 N above the 40 N limit"
