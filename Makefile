@@ -42,7 +42,7 @@ bench: $(STAMP)
 MUTANTS ?=
 mutate: $(STAMP)
 	$(BIN)/mutmut run $(MUTANTS)
-	$(BIN)/mutmut results
+	$(BIN)/mutmut results | { grep -v ': not checked$$' || true; }
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache mutants

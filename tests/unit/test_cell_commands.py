@@ -90,6 +90,8 @@ def test_stop_acknowledges_a_fault_and_a_start_clears_its_reason() -> None:
     robot.run(0.1)
     assert _state(arm) is State.APPROACH
     assert arm.supervisor.fault_reason is None
+    cell.feedback_lost()  # a second fault of this arm's life
+    assert arm.counters["faults"] == 2
 
 
 def test_start_waits_for_the_operator_when_autostart_is_off() -> None:
@@ -106,11 +108,30 @@ def test_start_waits_for_the_operator_when_autostart_is_off() -> None:
 
 
 def test_start_is_refused_while_busy() -> None:
-    cell, _, arm = _tracking()
+    cell, robot, arm = _tracking()
     with pytest.raises(CommandRefused) as info:
         cell.start()
     assert info.value.reason == str(info.value) == "rob1 is busy (track)"
     assert _state(arm) is State.TRACK
+    record = robot.step().record
+    assert arm.normal_force == record.f[2] > 1.0  # what status() reports: this cycle's F_n
+
+
+def test_after_a_silence_a_start_waits_for_a_second_of_steady_feedback() -> None:
+    """cycle.SESSION_SETTLE_S = 1 s: a start is taken only once the robot has been heard
+    steadily for 1 s of robot time, also after the feedback was lost at rest."""
+    config = _config()
+    config = config.model_copy(update={"task": config.task.model_copy(update={"autostart": False})})
+    cell, robot = _cell(config)
+    robot.run(2.0)
+    cell.feedback_lost()  # idle: nothing to fault
+    assert _state(_arm(cell)) is State.IDLE
+    robot.t += 0.5
+    cell.start()
+    robot.run(0.6)
+    assert _state(_arm(cell)) is State.IDLE  # heard again for 0.6 s only
+    robot.run(0.6)
+    assert _state(_arm(cell)) is State.APPROACH
 
 
 def test_pause_and_resume_through_the_cell() -> None:

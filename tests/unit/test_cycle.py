@@ -149,6 +149,7 @@ def test_a_new_robot_session_mid_task_retracts_from_where_the_robot_is() -> None
     robot = _robot(_config(duration=20.0))
     robot.run(12.0)
     assert robot.controller.supervisor.state is State.TRACK
+    assert robot.controller.counters["robot_sessions"] == 0  # the first is not a restart
     robot.epoch = 2  # the robot restarted its session
     first = robot.step().record
     assert np.allclose(first.q_d, first.q, atol=1e-6)  # a hold at its own measured pose
@@ -159,6 +160,9 @@ def test_a_new_robot_session_mid_task_retracts_from_where_the_robot_is() -> None
     assert _state(robot) is State.FAULT
     assert np.linalg.norm(robot.contact_force_world()) == 0.0
     assert robot.controller.counters["robot_sessions"] == 1
+    robot.epoch = 3
+    robot.step()
+    assert robot.controller.counters["robot_sessions"] == 2
 
 
 def test_feedback_lost_in_contact_retracts_first_when_it_returns() -> None:
@@ -220,3 +224,14 @@ def test_stop_during_a_retract_lets_it_finish() -> None:
     robot.run(3.0)
     assert _state(robot) is State.DONE
     assert np.linalg.norm(robot.contact_force_world()) == 0.0
+
+
+def test_contact_stops_the_descent_on_the_robot_cycle_it_is_detected() -> None:
+    """Contact is an event: the reference restarts at the measured TCP (a hold) on the very
+    robot cycle that detects it, not at the next outer step (up to 9 cycles = 36 ms later:
+    0.14 mm more descent at 4 mm/s, 14 N more at 1e5 N/m)."""
+    robot = _robot(_config())
+    records = robot.run(12.0)
+    touch = next(i for i, r in enumerate(records) if r.state is State.CONTACT)
+    assert not records[touch].outer  # this run detects contact between outer steps
+    assert not np.array_equal(records[touch].q_d, records[touch - 1].q_d)
