@@ -41,7 +41,7 @@ bench: $(STAMP)
 # Narrow it with mutant-name globs: make mutate MUTANTS='forceplan.service.core.law.*'
 MUTANTS ?=
 mutate: $(STAMP)
-	$(BIN)/mutmut run $(MUTANTS)
+	set -f; $(BIN)/mutmut run $(MUTANTS)  # set -f: the globs are for mutmut, not the shell
 	$(BIN)/mutmut results | { grep -v ': not checked$$' || true; }
 
 clean:
