@@ -3,7 +3,9 @@
 Run: .venv/bin/python bench/bench_ik.py [--solves 2000] [--seed-spread 0.05]
 
 The IK runs inside the 250 Hz outer loop (4 ms per cycle), so what matters is the time of one
-solve from a nearby seed (the previous cycle's solution) and its tail.
+solve from a nearby seed (the previous cycle's solution) and its tail. Both solvers on the same
+targets: ``ArmKinematics.ik`` (the closed form, service/core/opw.py, with its FK check) and
+``ik_iterative`` (the Levenberg-Marquardt solve it falls back to).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import platform
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +25,7 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from forceplan.service.core.kinematics import ArmKinematics  # noqa: E402
+from forceplan.service.core.kinematics import ArmKinematics, IkResult  # noqa: E402
 
 URDF = ROOT / "configs" / "robots" / "irb2400.urdf"
 
@@ -83,39 +86,51 @@ def main() -> None:
         fk_times.append(t1 - t0)
         jac_times.append(t2 - t1)
 
-    ik_times: list[float] = []
-    iterations: list[int] = []
-    reasons: Counter[str] = Counter()
-    for target, seed in zip(targets, seeds, strict=True):
-        t0 = time.perf_counter()
-        r = arm.ik(target, seed)
-        ik_times.append(time.perf_counter() - t0)
-        iterations.append(r.iterations)
-        reasons[r.reason] += 1
+    solvers = {"closed form (ik)": arm.ik, "iterative (ik_iterative)": arm.ik_iterative}
+    results = {name: _time_solves(solve, targets, seeds) for name, solve in solvers.items()}
 
     # failures cost the most: a target the arm cannot converge to (stretched elbow, outside
-    # joint 3's range) runs until the stall/iteration limit
+    # joint 3's range) runs until the stall/iteration limit; the closed form finds no solution
+    # within the limits on the seed's branch and hands over to the iteration
     stretched = np.array([0.3, 0.2, -np.arctan2(0.755, 0.135), 0.5, 0.6, -0.4])
     hard_target = arm.tcp_pose(stretched)
     hard_seed = np.clip(stretched + 0.05, arm.lower, arm.upper)
-    fail_times: list[float] = []
-    fail_reasons: Counter[str] = Counter()
-    for _ in range(200):
-        t0 = time.perf_counter()
-        r = arm.ik(hard_target, hard_seed)
-        fail_times.append(time.perf_counter() - t0)
-        fail_reasons[r.reason] += 1
+    fails = {
+        name: _time_solves(solve, [hard_target] * 200, [hard_seed] * 200)
+        for name, solve in solvers.items()
+    }
 
     print(f"FK (tcp_pose)      {_percentiles_us(fk_times)}")
     print(f"Jacobian           {_percentiles_us(jac_times)}")
     print(f"IK {args.solves} solves from seeds within ±{args.seed_spread} rad:")
-    print(f"  time             {_percentiles_us(ik_times)}")
-    it = np.asarray(iterations)
-    print(f"  iterations       median {np.median(it):.0f}, max {it.max()}")
-    print(f"  outcomes         {dict(reasons)}")
+    for name, (times, iterations, reasons) in results.items():
+        it = np.asarray(iterations)
+        print(f"  {name}")
+        print(f"    time           {_percentiles_us(times)}")
+        print(f"    iterations     median {np.median(it):.0f}, max {it.max()}")
+        print(f"    outcomes       {dict(reasons)}")
+    p50 = {name: float(np.median(r[0])) for name, r in results.items()}
+    closed, iterative = p50.values()
+    print(f"  p50 ratio closed form / iterative: {closed / iterative:.2f}")
     print("IK failing solve (stretched-elbow target, 200 solves):")
-    print(f"  time             {_percentiles_us(fail_times)}")
-    print(f"  outcomes         {dict(fail_reasons)}")
+    for name, (times, _, reasons) in fails.items():
+        print(f"  {name:26s} {_percentiles_us(times)}   {dict(reasons)}")
+
+
+def _time_solves(
+    solve: Callable[..., IkResult], targets: list[pin.SE3], seeds: list[np.ndarray]
+) -> tuple[list[float], list[int], Counter[str]]:
+    """Wall time of each solve, iterations and outcome counts."""
+    times: list[float] = []
+    iterations: list[int] = []
+    reasons: Counter[str] = Counter()
+    for target, seed in zip(targets, seeds, strict=True):
+        t0 = time.perf_counter()
+        r = solve(target, seed)
+        times.append(time.perf_counter() - t0)
+        iterations.append(r.iterations)
+        reasons[f"{r.solver}:{r.reason}"] += 1
+    return times, iterations, reasons
 
 
 if __name__ == "__main__":

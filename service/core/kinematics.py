@@ -43,12 +43,15 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from forceplan.service.core import opw
+
 __all__ = [
     "ELBOW_SINGULAR_ANGLE",
     "SINGULAR_SIGMA_MIN",
     "ArmKinematics",
     "IkReason",
     "IkResult",
+    "IkSolver",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -76,6 +79,8 @@ IkReason = Literal[
 - ``invalid_target``: the target rotation is not a rotation matrix.
 """
 
+IkSolver = Literal["closed_form", "iterative"]
+
 SINGULAR_SIGMA_MIN: Final = 5e-3
 """Smallest allowed singular value of the normalised TCP Jacobian (see the module doc)."""
 
@@ -101,8 +106,10 @@ class IkResult:
         position_error: m, distance between the TCP at ``q`` and the target (nan only for
             ``non_finite_target``).
         rotation_error: rad, angle of the rotation between the TCP at ``q`` and the target.
-        iterations: Levenberg-Marquardt iterations used (0 when rejected before iterating).
+        iterations: Levenberg-Marquardt iterations used (0 for the closed form and when
+            rejected before iterating).
         reason: see ``IkReason``.
+        solver: which solver gave ``q``: ``"closed_form"`` (``opw``) or ``"iterative"``.
     """
 
     ok: bool
@@ -111,6 +118,7 @@ class IkResult:
     rotation_error: float
     iterations: int
     reason: IkReason
+    solver: IkSolver = "iterative"
 
 
 @dataclass(frozen=True)
@@ -170,6 +178,51 @@ def _arm_geometry(model: pin.Model, tool_id: int) -> _ArmGeometry | None:
     )
 
 
+KNOWN_OPW: Final[tuple[opw.OpwParameters, ...]] = (opw.IRB2400,)
+"""OPW parameter sets tried against a URDF (``opw_parameters_for``)."""
+
+_OPW_MATCH_TOL: Final = 1e-9  # m and rotation-matrix entries
+
+
+def _is_rotation(r0: list[float], r1: list[float], r2: list[float]) -> bool:
+    """Rows of a proper rotation (orthonormal within ``_ROTATION_TOL``, determinant +1)."""
+    for a, b, want in ((r0, r0, 1.0), (r1, r1, 1.0), (r2, r2, 1.0), (r0, r1, 0.0), (r0, r2, 0.0)):
+        if abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] - want) > _ROTATION_TOL:
+            return False
+    if abs(r1[0] * r2[0] + r1[1] * r2[1] + r1[2] * r2[2]) > _ROTATION_TOL:
+        return False
+    det = (
+        r0[0] * (r1[1] * r2[2] - r1[2] * r2[1])
+        - r0[1] * (r1[0] * r2[2] - r1[2] * r2[0])
+        + r0[2] * (r1[0] * r2[1] - r1[1] * r2[0])
+    )
+    return det > 0.0
+
+
+def opw_parameters_for(model: pin.Model, tool_id: int) -> opw.OpwParameters | None:
+    """The known OPW parameter set whose flange pose equals the model's ``tool0`` (in the
+    URDF root frame) at a spread of configurations, or None.
+
+    The published parameters are trusted only after this check on the very URDF in use.
+    """
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    lower, upper = (
+        _as_float_array(model.lowerPositionLimit),
+        _as_float_array(model.upperPositionLimit),
+    )
+    samples = [np.zeros(6), *(rng.uniform(lower, upper) for _ in range(16))]
+    for params in KNOWN_OPW:
+        for q in samples:
+            pin.forwardKinematics(model, data, q)
+            urdf = _as_float_array(pin.updateFramePlacement(model, data, tool_id).homogeneous)
+            if np.abs(urdf - opw.forward(params, q.tolist())).max() > _OPW_MATCH_TOL:
+                break
+        else:
+            return params
+    return None
+
+
 class ArmKinematics:
     """Kinematics of one arm in the cell: FK, TCP Jacobian, manipulability and IK.
 
@@ -179,6 +232,8 @@ class ArmKinematics:
         tcp: the TCP pose in the ``tool0`` frame; identity (TCP = flange) if None.
         singular_sigma_min: threshold on the smallest singular value of the normalised
             Jacobian below which a solution counts as singular.
+        closed_form: solve the IK in closed form first when the URDF matches a known OPW
+            parameter set (``opw_parameters_for``); False: only the iteration.
 
     Raises:
         ValueError: the URDF is not a 6-joint arm with a ``tool0`` frame.
@@ -191,6 +246,7 @@ class ArmKinematics:
         base: pin.SE3 | None = None,
         tcp: pin.SE3 | None = None,
         singular_sigma_min: float = SINGULAR_SIGMA_MIN,
+        closed_form: bool = True,
     ) -> None:
         self._urdf_path = Path(urdf_path)
         model = pin.buildModelFromUrdf(str(self._urdf_path))
@@ -200,6 +256,10 @@ class ArmKinematics:
             raise ValueError(f"{self._urdf_path}: no {_TOOL_FRAME!r} frame")
         tool_id = int(model.getFrameId(_TOOL_FRAME))
         self._geometry = _arm_geometry(model, tool_id)
+        # checked on the URDF's own model, before the base goes in
+        self.opw: opw.OpwParameters | None = (
+            opw_parameters_for(model, tool_id) if closed_form else None
+        )
 
         self.base: pin.SE3 = pin.SE3(base) if base is not None else pin.SE3.Identity()
         self.tcp: pin.SE3 = pin.SE3(tcp) if tcp is not None else pin.SE3.Identity()
@@ -240,19 +300,34 @@ class ArmKinematics:
         )
         self._row_scale = np.array([1.0 / self.length_scale] * 3 + [1.0] * 3)
         self._eye6 = np.eye(6)
+        self._base_inv = self.base.inverse()
+        self._tcp_inv = self.tcp.inverse()
+        # wrist centre (on the flange axis, c4 behind the flange) to the TCP, for the bound
+        c4 = self.opw.c4 if self.opw is not None else 0.0
+        self._tcp_reach = float(np.linalg.norm(self.tcp.translation - [0.0, 0.0, -c4]))
+        self._lower_list: list[float] = self.lower.tolist()
+        self._upper_list: list[float] = self.upper.tolist()
 
     # -- construction helpers ---------------------------------------------------------------
 
     def with_tcp(self, tcp: pin.SE3) -> ArmKinematics:
         """The same arm and base with another TCP (in the tool0 frame)."""
         return ArmKinematics(
-            self._urdf_path, base=self.base, tcp=tcp, singular_sigma_min=self.singular_sigma_min
+            self._urdf_path,
+            base=self.base,
+            tcp=tcp,
+            singular_sigma_min=self.singular_sigma_min,
+            closed_form=self.opw is not None,
         )
 
     def with_base(self, base: pin.SE3) -> ArmKinematics:
         """The same arm and TCP with another base pose (in the world frame)."""
         return ArmKinematics(
-            self._urdf_path, base=base, tcp=self.tcp, singular_sigma_min=self.singular_sigma_min
+            self._urdf_path,
+            base=base,
+            tcp=self.tcp,
+            singular_sigma_min=self.singular_sigma_min,
+            closed_form=self.opw is not None,
         )
 
     # -- forward kinematics -----------------------------------------------------------------
@@ -347,6 +422,12 @@ class ArmKinematics:
     ) -> IkResult:
         """Joint positions putting the TCP at ``target`` (world frame), nearest the seed.
 
+        The closed form (``opw``, when the arm has OPW parameters) answers first: the nearest
+        of its solutions to the seed, if that one is within the joint limits and reaches the
+        target within the tolerances. Otherwise (the seed's branch blocked by a limit, no
+        branch reaching the target, or an arm without a closed form) the iteration answers,
+        from the seed, and says why it failed.
+
         Args:
             target: TCP pose in the world frame.
             seed: (nq,) rad, start of the iteration (normally the current or last commanded
@@ -361,18 +442,78 @@ class ArmKinematics:
             An ``IkResult``; never raises for a bad target (only for a seed of the wrong shape).
         """
         seed_a = self._check_q(seed)
-        homogeneous = _as_float_array(target.homogeneous)
-        if not (np.all(np.isfinite(homogeneous)) and np.all(np.isfinite(seed_a))):
+        rows = _as_float_array(target.homogeneous)[:3].ravel().tolist()  # (R | t) row-major
+        if not (math.isfinite(sum(rows)) and math.isfinite(float(seed_a.sum()))):
             q_out = np.clip(np.nan_to_num(seed_a), self.lower, self.upper)
             return IkResult(False, q_out, math.nan, math.nan, 0, "non_finite_target")
-        rot = homogeneous[:3, :3]
-        if np.abs(rot.T @ rot - np.eye(3)).max() > _ROTATION_TOL or np.linalg.det(rot) < 0.0:
+        if not _is_rotation(rows[0:3], rows[4:7], rows[8:11]):
             q_out = np.clip(seed_a, self.lower, self.upper)
             return IkResult(False, q_out, math.nan, math.nan, 0, "invalid_target")
+        if self.opw is not None:
+            lower, upper = self._lower_list, self._upper_list
+            clamped = [min(max(v, lower[i]), upper[i]) for i, v in enumerate(seed_a.tolist())]
+            closed = self._ik_closed_form(target, clamped, position_tol, rotation_tol)
+            if closed is not None:
+                return closed
+        return self.ik_iterative(
+            target,
+            seed_a,
+            position_tol=position_tol,
+            rotation_tol=rotation_tol,
+            max_iterations=max_iterations,
+            max_step=max_step,
+        )
 
+    def _ik_closed_form(
+        self, target: pin.SE3, seed: list[float], position_tol: float, rotation_tol: float
+    ) -> IkResult | None:
+        """The OPW solution nearest the (valid, clamped) seed, or None to let the iteration
+        answer: the seed's branch is blocked, nothing reaches, or the check fails."""
+        assert self.opw is not None
+        flange = self._base_inv * target * self._tcp_inv  # tool0 in the robot base
+        rotation = _as_float_array(flange.rotation)
+        choice = opw.solve_nearest(
+            self.opw,
+            rotation.ravel().tolist(),
+            _as_float_array(flange.translation).tolist(),
+            seed,
+            self._lower_list,
+            self._upper_list,
+        )
+        if choice.q is None or not choice.seed_branch:
+            return None
+        q = np.array(choice.q)
         model, data, fid = self._model, self._data, self._tcp_id
-        q = np.clip(seed_a, self.lower, self.upper)
+        # the check: forward kinematics at q
+        pin.forwardKinematics(model, data, q)
+        i_m_d = pin.updateFramePlacement(model, data, fid).actInv(target)
+        dp = _as_float_array(i_m_d.translation)
+        dr = _as_float_array(pin.log3(i_m_d.rotation))
+        pos_err, rot_err = math.sqrt(float(dp @ dp)), math.sqrt(float(dr @ dr))
+        if not (pos_err < position_tol and rot_err < rotation_tol):
+            return None
+        # singular: the cheap bound first, the singular values only where it is inconclusive
+        sigma_min = self.singular_sigma_min
+        bound = opw.sigma_min_bound(self.opw, choice.q, self._tcp_reach, self.length_scale)
+        singular = bound < sigma_min and self.singularity_measure(q) < sigma_min
+        if singular or self._elbow_singular(opw.elbow_angle(self.opw, choice.q)):
+            return IkResult(False, q, pos_err, rot_err, 0, "singular", "closed_form")
+        return IkResult(True, q, pos_err, rot_err, 0, "converged", "closed_form")
 
+    def ik_iterative(
+        self,
+        target: pin.SE3,
+        seed: FloatArray,
+        *,
+        position_tol: float = 1e-9,
+        rotation_tol: float = 1e-9,
+        max_iterations: int = 50,
+        max_step: float = 0.5,
+    ) -> IkResult:
+        """The Levenberg-Marquardt solve alone (the check and the fallback of ``ik``), from a
+        finite seed within the limits and a valid target (``ik`` checks both)."""
+        model, data, fid = self._model, self._data, self._tcp_id
+        q = np.clip(_as_float_array(seed), self.lower, self.upper)
         reach = self._wrist_reach(target)
         if reach is not None and self._geometry is not None:
             geo = self._geometry
@@ -431,13 +572,15 @@ class ArmKinematics:
             if sigma_min < self.singular_sigma_min or self._elbow_singular(elbow):
                 return IkResult(False, q_out, pos_err, rot_err, iterations, "singular")
             return IkResult(True, q_out, pos_err, rot_err, iterations, "converged")
+        return self._not_converged(target, best_q, best_pos, best_rot, iterations)
 
+    def _not_converged(
+        self, target: pin.SE3, best_q: FloatArray, pos: float, rot: float, iterations: int
+    ) -> IkResult:
+        """Say why the iteration failed, looking at its best iterate."""
         q_out = _as_float_array(best_q).copy()
-
-        # Not converged: say why, looking at the best iterate.
-        pin.forwardKinematics(model, data, q_out)  # for _elbow_angle
-        jac_b = self.jacobian(q_out)
-        sigma_min = float(self._singular_values(jac_b)[-1])
+        pin.forwardKinematics(self._model, self._data, q_out)  # for _elbow_angle
+        sigma_min = float(self._singular_values(self.jacobian(q_out))[-1])
         elbow = self._elbow_angle(target)
         if self._elbow_singular(elbow) or sigma_min < self.singular_sigma_min:
             reason: IkReason = "singular"
@@ -445,7 +588,7 @@ class ArmKinematics:
             reason = "joint_limits"
         else:
             reason = "max_iterations"
-        return IkResult(False, q_out, best_pos, best_rot, iterations, reason)
+        return IkResult(False, q_out, pos, rot, iterations, reason)
 
     @staticmethod
     def _elbow_singular(elbow: float | None) -> bool:

@@ -103,6 +103,12 @@ def arm() -> ArmKinematics:
 
 
 @pytest.fixture(scope="module")
+def iterative_arm() -> ArmKinematics:
+    """The arm without its closed form: every IK is the Levenberg-Marquardt iteration."""
+    return ArmKinematics(URDF, closed_form=False)
+
+
+@pytest.fixture(scope="module")
 def cell_arm() -> ArmKinematics:
     """An arm with a non-trivial base pose and a 0.2 m probe with a tilted TCP."""
     base = pin.SE3(_rot(np.array([0.2, -0.3, 1.0]), 0.7), np.array([0.5, -1.2, 0.3]))
@@ -218,11 +224,11 @@ def test_manipulability_and_singularity_measure(arm: ArmKinematics) -> None:
 # -- inverse kinematics -------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("which", ["arm", "cell_arm"])
+@pytest.mark.parametrize("which", ["arm", "cell_arm", "iterative_arm"])
 def test_ik_round_trips_stay_on_the_seed_branch(which: str, request: pytest.FixtureRequest) -> None:
     arm: ArmKinematics = request.getfixturevalue(which)
     rng = np.random.default_rng(14)
-    n = 1000 if which == "arm" else 300
+    n = 300 if which == "cell_arm" else 1000
     for _ in range(n):
         q = _regular_q(rng, arm)
         target = arm.tcp_pose(q)
@@ -242,7 +248,10 @@ def test_ik_round_trips_stay_on_the_seed_branch(which: str, request: pytest.Fixt
 def test_ik_from_the_solution_takes_no_step(arm: ArmKinematics) -> None:
     q = np.array([0.2, 0.3, 0.2, 0.5, 0.8, 0.1])
     r = arm.ik(arm.tcp_pose(q), q)
-    assert r.ok and r.iterations == 0
+    assert r.ok and r.iterations == 0 and r.solver == "closed_form"
+    np.testing.assert_allclose(r.q, q, atol=1e-12)
+    r = arm.ik_iterative(arm.tcp_pose(q), q)
+    assert r.ok and r.iterations == 0 and r.solver == "iterative"
     np.testing.assert_array_equal(r.q, q)
 
 
@@ -256,7 +265,9 @@ def test_ik_other_branch_seeds_give_other_valid_solutions(arm: ArmKinematics) ->
     np.testing.assert_allclose(r.q, flipped, atol=1e-6)
 
 
-def test_ik_out_of_reach(arm: ArmKinematics) -> None:
+@pytest.mark.parametrize("which", ["arm", "iterative_arm"])
+def test_ik_out_of_reach(which: str, request: pytest.FixtureRequest) -> None:
+    arm: ArmKinematics = request.getfixturevalue(which)
     seed = np.array([0.0, 0.2, 0.1, 0.0, 0.5, 0.0])
     target = pin.SE3(np.eye(3), np.array([3.0, 0.0, 1.0]))
     r = arm.ik(target, seed)
@@ -266,7 +277,11 @@ def test_ik_out_of_reach(arm: ArmKinematics) -> None:
 
 
 @pytest.mark.parametrize("offset", [0.05, 0.0])
-def test_ik_wrist_singular_target(arm: ArmKinematics, offset: float) -> None:
+@pytest.mark.parametrize("which", ["arm", "iterative_arm"])
+def test_ik_wrist_singular_target(
+    which: str, request: pytest.FixtureRequest, offset: float
+) -> None:
+    arm: ArmKinematics = request.getfixturevalue(which)
     q = np.array([0.3, 0.2, 0.1, 0.5, 0.0, -0.4])
     r = arm.ik(arm.tcp_pose(q), q + offset)
     assert not r.ok and r.reason == "singular"
@@ -280,7 +295,9 @@ def test_ik_near_but_not_at_the_wrist_singularity_converges(arm: ArmKinematics) 
     np.testing.assert_allclose(r.q, q, atol=1e-6)
 
 
-def test_ik_elbow_stretched_target(arm: ArmKinematics) -> None:
+@pytest.mark.parametrize("which", ["arm", "iterative_arm"])
+def test_ik_elbow_stretched_target(which: str, request: pytest.FixtureRequest) -> None:
+    arm: ArmKinematics = request.getfixturevalue(which)
     # Forearm in line with the lower arm: q3 = -atan2(d4, a3) = -1.394 rad, beyond joint 3's
     # lower limit (-1.047): the stretched pose exists geometrically but is singular (and
     # outside the limits), whatever the seed.
@@ -293,7 +310,9 @@ def test_ik_elbow_stretched_target(arm: ArmKinematics) -> None:
         _check_within_limits(arm, r)
 
 
-def test_ik_shoulder_singular_target(arm: ArmKinematics) -> None:
+@pytest.mark.parametrize("which", ["arm", "iterative_arm"])
+def test_ik_shoulder_singular_target(which: str, request: pytest.FixtureRequest) -> None:
+    arm: ArmKinematics = request.getfixturevalue(which)
     """Wrist centre on axis 1: q1 is undetermined."""
     q = np.array([0.4, 0.0, 0.5, 0.3, 0.7, 0.2])
     lo, hi = -1.5, -0.8  # wrist centre x changes sign between these q2 (see the arm plane)
@@ -328,7 +347,9 @@ def test_ik_invalid_rotation(arm: ArmKinematics) -> None:
     assert not r.ok and r.reason == "invalid_target"
 
 
-def test_ik_blocked_by_a_joint_limit(arm: ArmKinematics) -> None:
+@pytest.mark.parametrize("which", ["arm", "iterative_arm"])
+def test_ik_blocked_by_a_joint_limit(which: str, request: pytest.FixtureRequest) -> None:
+    arm: ArmKinematics = request.getfixturevalue(which)
     # Joint 6 at 6.9 rad (limit 6.9813); the target needs q6 = 7.2 rad on this branch. The
     # same pose exists with q6 = 7.2 - 2 pi, but not on the seed's branch.
     q = np.array([0.3, 0.2, 0.1, 0.5, 0.6, 6.9])
