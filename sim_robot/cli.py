@@ -1,19 +1,26 @@
-"""`python -m sim_robot CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]`.
+"""`python -m sim_robot CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]
+[--stats FILE]`.
 
 Serves the cell of an experiment file as a simulated closed ABB controller. Prints what it
 serves and where, then one line `READY` once its sockets are up; exits 0 on SIGINT/SIGTERM or
 after `--duration` simulated seconds. `--sensor` overrides the sensor address of the first arm;
-arm i then uses PORT + i.
+arm i then uses PORT + i. `--stats FILE` writes the robot-side reply statistics at exit
+(`sim_robot.reply_stats`): `{"arms": {name: {"cycles", "replies", "missed_replies",
+"reply_latency_us": {"p50", "p99", "p999", "max"}}}}`.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import os
 import sys
+from pathlib import Path
 
 from forceplan.sim_robot.cell import Cell
 from forceplan.sim_robot.config import ConfigError, load_config
+from forceplan.sim_robot.reply_stats import ReplyStats
 from forceplan.sim_robot.runner import Stopper, run
 from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
 
@@ -33,6 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sensor", type=_endpoint, default=None, help="HOST:PORT of arm 1's sensor")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds, then exit")
     p.add_argument("--transport", default="egm", help="robot-side transport (default: egm)")
+    p.add_argument("--stats", type=Path, default=None, help="write reply statistics (JSON)")
     p.add_argument("--log-level", default="WARNING")
     return p
 
@@ -58,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sim_robot: {exc}", file=sys.stderr)
         return 2
     stopper = Stopper()
+    replies = ReplyStats([a.name for a in cfg.cell.arms])
     try:
         mode = "lockstep" if args.lockstep else "real time"
         seed = cfg.sim.seed if args.seed is None else args.seed
@@ -70,18 +79,34 @@ def main(argv: list[str] | None = None) -> int:
             print(f"sim_robot: {line}")
         print("READY", flush=True)
         stats = run(
-            cell, transport, lockstep=args.lockstep, duration_s=args.duration, stopper=stopper
+            cell,
+            transport,
+            lockstep=args.lockstep,
+            duration_s=args.duration,
+            stopper=stopper,
+            replies=replies,
         )
     finally:
         stopper.close()
         drops = dict(transport.drops)
         transport.close()
+    summary = replies.summary()
+    if args.stats is not None:
+        _write_json(args.stats, summary)
+    missed = {name: arm["missed_replies"] for name, arm in summary["arms"].items()}
     rej = {a.name: a.motion.rejected for a in cell.arms if a.motion.rejected}
     print(
         f"sim_robot: stopped after {stats.cycles} cycles ({cell.t:.3f} s simulated,"
         f" {stats.wall_s:.3f} s wall), overruns {stats.overruns},"
         f" busy {stats.busy_s:.3f} s, lockstep timeouts {stats.lockstep_timeouts}, drops {drops},"
-        f" rejected {rej}",
+        f" rejected {rej}, missed replies {missed}",
         flush=True,
     )
     return 0
+
+
+def _write_json(path: Path, data: object) -> None:
+    """Whole or not at all: a reader never sees half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)

@@ -3,12 +3,17 @@
 As on a real controller the robot is the UDP client and speaks first: every cycle it sends
 EgmRobot to the sensor's address whether or not anything answers, and takes the newest queued
 EgmSensor (other peers' datagrams are dropped as "foreign_peer"). Blocking-free sockets;
-the runner waits on `fileno_list()` with select.
+the runner waits on `fileno_list()` with select. On Linux each reply's arrival time is the
+kernel's receive timestamp (SO_TIMESTAMPNS), so the robot-side reply latency does not include
+the sim's own wake-up; elsewhere it is the time of the read.
 """
 
 from __future__ import annotations
 
 import socket
+import struct
+import sys
+import time
 from collections import Counter
 from dataclasses import replace
 
@@ -21,6 +26,29 @@ from forceplan.sim_robot.transport import Endpoint, Received, feedback_fields
 
 _MAX_DATAGRAM = 65536
 _MAX_DRAIN = 256  # datagrams per arm per poll: a flood cannot starve the physics
+# Linux's SO_TIMESTAMPNS (asm-generic value; Python does not export it): a struct timespec of
+# CLOCK_REALTIME per datagram, as ancillary data of type SCM_TIMESTAMPNS (the same number).
+_SO_TIMESTAMPNS = 35
+_TIMESPEC = struct.Struct("@qq")
+
+
+def _enable_timestamps(sock: socket.socket) -> bool:
+    if sys.platform != "linux":
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
+
+
+def _kernel_time(ancdata: list[tuple[int, int, bytes]]) -> float | None:
+    """The receive timestamp (CLOCK_REALTIME, s) in a datagram's ancillary data, or None."""
+    for level, kind, data in ancdata:
+        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= 16:
+            sec, nsec = _TIMESPEC.unpack_from(data)
+            return sec + nsec * 1e-9
+    return None
 
 
 class EgmUdpTransport:
@@ -31,6 +59,7 @@ class EgmUdpTransport:
         self.sensors = [(s.host, s.port) for s in sensors]
         self.socks: list[socket.socket] = []
         self.sessions: list[RobotSession] = []
+        self.timestamps: list[bool] = []  # per arm: kernel receive timestamps are on
         self._drops: Counter[str] = Counter()
         try:
             for host, port in self.sensors:
@@ -38,6 +67,7 @@ class EgmUdpTransport:
                 self.socks.append(s)
                 s.bind(("0.0.0.0" if host not in ("127.0.0.1", "localhost") else host, 0))
                 s.setblocking(False)
+                self.timestamps.append(_enable_timestamps(s))
                 addr = (socket.gethostbyname(host), port)
                 self.sessions.append(RobotSession(sensor_addr=addr))
         except OSError:
@@ -48,38 +78,56 @@ class EgmUdpTransport:
     def fileno_list(self) -> list[int]:
         return [s.fileno() for s in self.socks]
 
-    def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> None:
+    def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> float | None:
         fields = feedback_fields(fb, utilization)
         if self.coupled[arm]:
             fields["joints"] = to_abb_axes(fb.joints, j23_coupled=True)
             if fb.planned_joints is not None:
                 fields["planned_joints"] = to_abb_axes(fb.planned_joints, j23_coupled=True)
         data = self.sessions[arm].build_feedback(now, **fields)
+        sent = time.monotonic()
         try:
             self.socks[arm].sendto(data, self.sensors[arm])
         except OSError:  # e.g. ICMP port unreachable reported on a later send: keep going
             self._drops["send_error"] += 1
+            return None
+        return sent
 
     def poll(self, now: float) -> Received:
         n = len(self.socks)
         replied = [False] * n
         commands: list[Command | None] = [None] * n
+        arrivals: list[tuple[int, float]] = []
+        # kernel timestamps are CLOCK_REALTIME: move them onto the monotonic clock
+        to_monotonic = time.monotonic() - time.time()
         for i, (s, session) in enumerate(zip(self.socks, self.sessions, strict=True)):
             for _ in range(_MAX_DRAIN):
                 try:
-                    data, addr = s.recvfrom(_MAX_DATAGRAM)
+                    data, addr, at = self._receive(i, s)
                 except BlockingIOError:
                     break
                 except OSError:  # ICMP errors surface here on Linux
                     self._drops["recv_error"] += 1
                     continue
+                answered = False
                 for ev in session.receive_datagram(data, addr, now):
                     if isinstance(ev, CommandReceived):
                         commands[i] = _to_urdf(ev.command) if self.coupled[i] else ev.command
-                        replied[i] = True
+                        answered = True
                     elif isinstance(ev, Dropped) and ev.reason != "foreign_peer":
-                        replied[i] = True  # counted by the session; still a reply
-        return Received(replied, commands)
+                        answered = True  # counted by the session; still a reply
+                if answered:
+                    replied[i] = True
+                    arrivals.append((i, time.monotonic() if at is None else at + to_monotonic))
+        return Received(replied, commands, arrivals)
+
+    def _receive(self, arm: int, s: socket.socket) -> tuple[bytes, tuple[str, int], float | None]:
+        """One datagram, its source and its kernel receive time (CLOCK_REALTIME) if known."""
+        if not self.timestamps[arm]:
+            data, addr = s.recvfrom(_MAX_DATAGRAM)
+            return data, addr, None
+        data, ancdata, _flags, addr = s.recvmsg(_MAX_DATAGRAM, 64)
+        return data, addr, _kernel_time(ancdata)
 
     def restart(self, arm: int) -> None:
         self.sessions[arm].restart()

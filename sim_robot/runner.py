@@ -9,6 +9,9 @@ feedback (same cycle, one channel per arm), then wait:
   first `lockstep_spin_s` it busy-polls the sockets instead of sleeping in select: on a VM an
   idle vCPU takes ~100–200 µs to wake, more than a whole simulated cycle costs.
 Time inside the cell is simulated time; EGM `tm` is simulated milliseconds.
+
+`ReplyStats` (optional) gets every feedback's send time and every reply's arrival time, in
+both modes: the robot-side reply latency and the cycles left unanswered.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from types import FrameType
 
 from forceplan.sim_robot.cell import Cell
 from forceplan.sim_robot.motion import Command
-from forceplan.sim_robot.transport import RobotTransport
+from forceplan.sim_robot.reply_stats import ReplyStats
+from forceplan.sim_robot.transport import Received, RobotTransport
 
 
 @dataclass
@@ -81,67 +85,44 @@ def run(
     lockstep: bool,
     duration_s: float | None,
     stopper: Stopper | None = None,
+    replies: ReplyStats | None = None,
 ) -> RunStats:
     stats = RunStats()
-    n = len(cell.arms)
-    fds = transport.fileno_list()
-    wait_fds = [*fds, stopper.fileno()] if stopper else fds
+    io = _Io(cell, transport, stopper, replies)
     cycle = cell.cycle_s
     end_cycle = None if duration_s is None else round(duration_s / cycle)
-    lock_to = cell.cfg.sim.lockstep_timeout_s
-    spin = cell.cfg.sim.lockstep_spin_s
     utilization = 0.0
     wall0 = time.monotonic()
     t0 = wall0
     k = 0
-    for i in range(n):
-        transport.send(i, cell.feedback(i), cell.t, utilization)
-    while not (stopper and stopper.stop):
+    io.send_all(utilization)
+    while not io.stopping():
         if end_cycle is not None and cell.cycle >= end_cycle:
             break
         # ------------------------------------------------------------- wait
-        replied = [False] * n
-        pending: list[Command | None] = [None] * n
         if lockstep:
-            now = time.monotonic()
-            deadline = now + lock_to
-            spin_until = now + spin
-            while not all(replied):
-                if time.monotonic() < spin_until:  # busy-poll: no sleep/wake-up latency
-                    got = transport.poll(cell.t)
-                    _merge(pending, got.commands, replied, got.replied)
-                    continue
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    stats.lockstep_timeouts += 1
-                    break
-                if _wait_and_poll(transport, wait_fds, left, stopper, cell.t, pending, replied):
-                    break
+            if not io.wait_for_replies(
+                cell.cfg.sim.lockstep_spin_s, cell.cfg.sim.lockstep_timeout_s
+            ):
+                stats.lockstep_timeouts += 1
         else:
             k += 1
             deadline = t0 + k * cycle
-            while True:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    break
-                if _wait_and_poll(transport, wait_fds, left, stopper, cell.t, pending, replied):
-                    break
+            io.wait_until(deadline)
             if time.monotonic() - deadline > 10 * cycle:
                 stats.overruns += 1
                 t0 = time.monotonic() - k * cycle
-        if stopper and stopper.stop:
+        if io.stopping():
             break
         # ------------------------------------------------------------- step and send
         busy0 = time.monotonic()
-        got = transport.poll(cell.t)
-        _merge(pending, got.commands, replied, got.replied)
-        for i, cmd in enumerate(pending):
+        io.take(transport.poll(cell.t))
+        for i, cmd in enumerate(io.pending):
             if cmd is not None:
                 cell.accept(i, cmd)
         for i in cell.step_cycle():
             transport.restart(i)
-        for i in range(n):
-            transport.send(i, cell.feedback(i), cell.t, utilization)
+        io.send_all(utilization)
         busy = time.monotonic() - busy0
         stats.busy_s += busy
         utilization = min(100.0, 100.0 * busy / cycle)
@@ -150,36 +131,90 @@ def run(
     return stats
 
 
-def _wait_and_poll(
-    transport: RobotTransport,
-    wait_fds: list[int],
-    timeout: float,
-    stopper: Stopper | None,
-    now: float,
-    pending: list[Command | None],
-    replied: list[bool],
-) -> bool:
-    """Sleep until a datagram (or a signal) arrives or `timeout` s pass, then take what came.
-    True when the stopper asks to stop."""
-    ready, _, _ = select.select(wait_fds, [], [], timeout)
-    if stopper and stopper.fileno() in ready:
-        stopper.drain()
-        if stopper.stop:
-            return True
-    got = transport.poll(now)
-    _merge(pending, got.commands, replied, got.replied)
-    return False
+class _Io:
+    """The runner's side of the transport within one cycle: what came in since the last send
+    (newest command per arm, who replied), waiting for it, and the reply statistics."""
 
+    def __init__(
+        self,
+        cell: Cell,
+        transport: RobotTransport,
+        stopper: Stopper | None,
+        replies: ReplyStats | None,
+    ) -> None:
+        self.cell = cell
+        self.transport = transport
+        self.stopper = stopper
+        self.replies = replies
+        fds = transport.fileno_list()
+        self.wait_fds = [*fds, stopper.fileno()] if stopper else fds
+        n = len(cell.arms)
+        self.pending: list[Command | None] = [None] * n
+        self.replied = [False] * n
 
-def _merge(
-    pending: list[Command | None],
-    commands: list[Command | None],
-    replied: list[bool],
-    new: list[bool],
-) -> None:
-    """Keep the newest command per arm (a later one overwrites) until the cycle's step."""
-    for i, cmd in enumerate(commands):
-        if cmd is not None:
-            pending[i] = cmd
-        if new[i]:
-            replied[i] = True
+    def stopping(self) -> bool:
+        return self.stopper is not None and self.stopper.stop
+
+    def send_all(self, utilization: float) -> None:
+        """Every arm's feedback; a new cycle of replies begins."""
+        cell, replies = self.cell, self.replies
+        for i in range(len(cell.arms)):
+            sent = self.transport.send(i, cell.feedback(i), cell.t, utilization)
+            if replies is not None:
+                replies.sent(i, time.monotonic() if sent is None else sent)
+            self.pending[i] = None
+            self.replied[i] = False
+
+    def wait_for_replies(self, spin_s: float, timeout_s: float) -> bool:
+        """Lockstep: until every arm replied (True), or `timeout_s` of wall time (False).
+        The first `spin_s` busy-poll: no sleep/wake-up latency."""
+        now = time.monotonic()
+        deadline, spin_until = now + timeout_s, now + spin_s
+        while not all(self.replied):
+            if time.monotonic() < spin_until:
+                self.take(self.transport.poll(self.cell.t))
+                continue
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            if self._wait_and_poll(left):
+                return True
+        return True
+
+    def wait_until(self, deadline: float) -> None:
+        """Real time: take what comes until the absolute (monotonic) deadline."""
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0 or self._wait_and_poll(left):
+                return
+
+    def _wait_and_poll(self, timeout: float) -> bool:
+        """Sleep until a datagram (or a signal) arrives or `timeout` s pass, then take what
+        came. True when the stopper asks to stop."""
+        ready, _, _ = select.select(self.wait_fds, [], [], timeout)
+        if self.stopper and self.stopper.fileno() in ready:
+            self.stopper.drain()
+            if self.stopper.stop:
+                return True
+        self.take(self.transport.poll(self.cell.t))
+        return False
+
+    def take(self, got: Received) -> None:
+        """Keep the newest command per arm (a later one overwrites) until the cycle's step,
+        and note who replied (and when, for the reply statistics)."""
+        for i, cmd in enumerate(got.commands):
+            if cmd is not None:
+                self.pending[i] = cmd
+            if got.replied[i]:
+                self.replied[i] = True
+        replies = self.replies
+        if replies is None:
+            return
+        if got.arrivals:
+            for arm, at in got.arrivals:
+                replies.arrived(arm, at)
+        elif any(got.replied):
+            now = time.monotonic()
+            for i, new in enumerate(got.replied):
+                if new:
+                    replies.arrived(i, now)

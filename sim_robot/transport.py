@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -52,10 +52,13 @@ class Endpoint:
 
 @dataclass(frozen=True)
 class Received:
-    """`replied[i]`: a datagram arrived on arm i's channel; `commands[i]`: newest valid one."""
+    """`replied[i]`: a datagram arrived on arm i's channel; `commands[i]`: newest valid one;
+    `arrivals`: (arm, monotonic time it arrived) per replying datagram, when the transport
+    knows it (else empty, and the reader takes the time of the poll)."""
 
     replied: list[bool]
     commands: list[Command | None]
+    arrivals: list[tuple[int, float]] = field(default_factory=list)
 
 
 class RobotTransport(Protocol):
@@ -63,8 +66,9 @@ class RobotTransport(Protocol):
         """Descriptors to wait on (readable = something to `poll`)."""
         ...
 
-    def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> None:
-        """Send one arm's feedback for simulated time `now`."""
+    def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> float | None:
+        """Send one arm's feedback for simulated time `now`; returns the monotonic time (s)
+        just before the datagram was handed to the network (None if unknown)."""
         ...
 
     def poll(self, now: float) -> Received:

@@ -13,6 +13,7 @@ import collections
 import contextlib
 import os
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 
@@ -46,7 +47,8 @@ class ZenohRobotTransport:
         self.connect = list(endpoints) or [f"tcp/{s.host}:{s.port}" for s in sensors]
         self._drops: Counter[str] = Counter()
         self._seqno = [0] * len(self.names)
-        self._inbox: collections.deque[tuple[int, bytes]] = collections.deque(maxlen=_QUEUE)
+        # (arm, payload, monotonic arrival time)
+        self._inbox: collections.deque[tuple[int, bytes, float]] = collections.deque(maxlen=_QUEUE)
         self._lock = threading.Lock()
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
@@ -69,7 +71,7 @@ class ZenohRobotTransport:
             with self._lock:
                 if len(self._inbox) == self._inbox.maxlen:
                     self._drops["queue_full"] += 1
-                self._inbox.append((arm, sample.payload.to_bytes()))
+                self._inbox.append((arm, sample.payload.to_bytes(), time.monotonic()))
             with contextlib.suppress(BlockingIOError):  # pipe full: runner already woken
                 os.write(self._wake_w, b"\0")
 
@@ -78,17 +80,21 @@ class ZenohRobotTransport:
     def fileno_list(self) -> list[int]:
         return [self._wake_r]
 
-    def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> None:
+    def send(self, arm: int, fb: ArmFeedback, now: float, utilization: float) -> float | None:
         feedback = RobotFeedback(
             seqno=self._seqno[arm],
             time_ms=round(now * 1000.0) & 0xFFFFFFFF,
             **feedback_fields(fb, utilization),
         )
         self._seqno[arm] = (self._seqno[arm] + 1) & 0xFFFFFFFF
+        payload = encode_feedback(feedback)
+        sent = time.monotonic()
         try:
-            self._publishers[arm].put(encode_feedback(feedback))
+            self._publishers[arm].put(payload)
         except zenoh.ZError:
             self._drops["send_error"] += 1
+            return None
+        return sent
 
     def poll(self, now: float) -> Received:
         with contextlib.suppress(BlockingIOError):
@@ -99,13 +105,14 @@ class ZenohRobotTransport:
             self._inbox.clear()
         replied = [False] * len(self.names)
         commands: list[Command | None] = [None] * len(self.names)
-        for arm, payload in items:
+        arrivals = [(arm, at) for arm, _, at in items]
+        for arm, payload, _ in items:
             replied[arm] = True  # a bad payload is still an answer (as with EGM)
             try:
                 commands[arm] = decode_target(payload).as_command()
             except LinkDecodeError as exc:
                 self._drops[exc.reason] += 1
-        return Received(replied, commands)
+        return Received(replied, commands, arrivals)
 
     def restart(self, arm: int) -> None:
         self._seqno[arm] = 0

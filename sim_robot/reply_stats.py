@@ -1,0 +1,143 @@
+"""What a sensor-side program costs the robot: per arm, how soon after each feedback the first
+reply arrives, and how many feedbacks got none before the next one was sent.
+
+This is the robot's view, independent of whoever answers (our daemon, an echo client, any
+EGM program): a reply is the first datagram on the arm's channel that arrived after the
+feedback was sent and before the next feedback was sent. EGM replies carry no reference to the
+feedback they answer, so this is the only attribution a robot can make too. Arrival times are
+the kernel's receive timestamps where the transport has them (so the sim's own wake-up does
+not count), else the time the sim read the datagram.
+
+Memory is bounded: latencies go into a fixed log-linear histogram (exact to 1 µs below
+256 µs, within 0.4 % above), whatever the run's length.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["LatencyHistogram", "ReplyStats"]
+
+_SUB_BITS: Final = 8  # 256 sub-buckets per power of two above the exact range
+_EXACT: Final = 1 << _SUB_BITS  # values below this many µs have a bucket each
+_BUCKETS: Final = _EXACT + 40 * (_EXACT // 2)  # up to 2^48 µs, far beyond any run
+
+
+class LatencyHistogram:
+    """Counts of latencies in integer microseconds, log-linear buckets (HDR-histogram style),
+    preallocated; ``add`` never allocates."""
+
+    def __init__(self) -> None:
+        self.counts: NDArray[np.int64] = np.zeros(_BUCKETS, dtype=np.int64)
+        self.total = 0
+        self.max_us = 0.0
+
+    @staticmethod
+    def bucket(us: int) -> int:
+        """The bucket of a latency of ``us`` µs (>= 0)."""
+        if us < _EXACT:
+            return us
+        shift = us.bit_length() - _SUB_BITS
+        index = _EXACT + (shift - 1) * (_EXACT // 2) + ((us >> shift) - _EXACT // 2)
+        return min(index, _BUCKETS - 1)
+
+    @staticmethod
+    def bucket_value(index: int) -> float:
+        """The middle of a bucket, in µs (the value itself in the exact range)."""
+        if index < _EXACT:
+            return float(index)
+        shift, sub = divmod(index - _EXACT, _EXACT // 2)
+        shift += 1
+        low = (sub + _EXACT // 2) << shift
+        return low + ((1 << shift) - 1) / 2.0
+
+    def add(self, seconds: float) -> None:
+        us = seconds * 1e6
+        if not us >= 0.0:  # negative (clock step) or NaN: count as 0
+            us = 0.0
+        self.counts[self.bucket(int(us))] += 1
+        self.total += 1
+        self.max_us = max(self.max_us, us)
+
+    def percentile(self, p: float) -> float:
+        """The p-th percentile (0-100), µs; NaN when empty. Never above the maximum."""
+        if self.total == 0:
+            return math.nan
+        rank = max(1, math.ceil(p / 100.0 * self.total))
+        index = int(np.searchsorted(np.cumsum(self.counts), rank))
+        return min(self.bucket_value(index), self.max_us)
+
+
+@dataclass
+class _Arm:
+    cycles: int = 0
+    replies: int = 0
+    missed: int = 0
+    sent: float = math.nan  # time the newest feedback was sent
+    answered: bool = True  # the newest feedback got its reply
+    prev_sent: float = math.nan  # the one before: still open for replies sent before `sent`
+    prev_answered: bool = True
+    latency: LatencyHistogram = field(default_factory=LatencyHistogram)
+
+
+class ReplyStats:
+    """Per-arm reply bookkeeping, driven with monotonic times (s) by the sim's runner."""
+
+    def __init__(self, arms: list[str]) -> None:
+        self.names = list(arms)
+        self._arms = [_Arm() for _ in arms]
+
+    def sent(self, arm: int, now: float) -> None:
+        """Arm ``arm``'s feedback left at ``now``. The one before it is settled: answered, or
+        missed if nothing arrived before this send."""
+        a = self._arms[arm]
+        if not a.prev_answered:
+            a.missed += 1
+        a.prev_sent, a.prev_answered = a.sent, a.answered
+        a.sent, a.answered = now, False
+        a.cycles += 1
+
+    def arrived(self, arm: int, at: float) -> None:
+        """A datagram for arm ``arm`` arrived at ``at`` (possibly read later)."""
+        a = self._arms[arm]
+        if at >= a.sent:
+            if not a.answered:
+                a.answered = True
+                a.replies += 1
+                a.latency.add(at - a.sent)
+        elif at >= a.prev_sent and not a.prev_answered:
+            # arrived before the newest send, read after it: the previous feedback's reply
+            a.prev_answered = True
+            a.replies += 1
+            a.latency.add(at - a.prev_sent)
+
+    def summary(self) -> dict[str, Any]:
+        """``{"arms": {name: {"cycles", "replies", "missed_replies", "reply_latency_us":
+        {"p50", "p99", "p999", "max"}}}}``. ``cycles`` counts the feedbacks whose fate is
+        known: a last one still unanswered when the run ended is not counted."""
+        out: dict[str, Any] = {}
+        for name, a in zip(self.names, self._arms, strict=True):
+            missed = a.missed + (0 if a.prev_answered else 1)
+            cycles = a.cycles - (0 if a.answered else 1)
+            h = a.latency
+
+            def us(value: float) -> float | None:
+                return None if math.isnan(value) else round(value, 1)
+
+            out[name] = {
+                "cycles": cycles,
+                "replies": a.replies,
+                "missed_replies": missed,
+                "reply_latency_us": {
+                    "p50": us(h.percentile(50.0)),
+                    "p99": us(h.percentile(99.0)),
+                    "p999": us(h.percentile(99.9)),
+                    "max": us(h.max_us) if h.total else None,
+                },
+            }
+        return {"arms": out}
