@@ -1,0 +1,155 @@
+"""Robot-side reply latency: the same real-time sim answered by a bare echo client, then by the
+daemon running exp1, in one run; both, and their ratio.
+
+    .venv/bin/python bench/bench_reply_latency.py [--duration 600] [--rate 250]
+        [--config configs/exp1_rigid_circle_long.toml] [--lockstep] [--out DIR]
+
+The sim (`forceplan sim ... --stats FILE`, its own process) measures, per cycle, the time from
+sending its feedback to the arrival of the first reply (kernel receive timestamps), and the
+cycles with no reply before the next send: what any sensor-side program costs the robot.
+Run 1: a minimal EGM sensor loop in this process (blocking receive, raw protobuf, echoes the
+feedback joints). Run 2: `forceplan run CONFIG --rate R` (recording on). `--duration` is
+simulated seconds, which in real time are wall seconds; the default is the 10-minute soak of
+the long exp1 variant (ten circles). With `--lockstep` both runs are lockstep and their speeds
+are printed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import socket
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from common import REPO, machine
+
+from forceplan.adapters.egm import egm_pb2 as pb
+from forceplan.service.analysis.telemetry import read_recording
+from forceplan.sim_robot.probe import EgmProbe, spawn_sim
+from tests.integration.processes import running_cell
+
+ROWS = (("p50", "p50"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))
+
+
+def _echo(sock: socket.socket, idle_s: float) -> int:
+    """Answer every feedback with its own joints until the robot is silent for `idle_s`."""
+    sock.settimeout(idle_s)
+    msg, out = pb.EgmRobot(), pb.EgmSensor()
+    out.header.mtype = pb.EgmHeader.MSGTYPE_CORRECTION
+    n = 0
+    while True:
+        try:
+            data, addr = sock.recvfrom(65536)
+        except TimeoutError:
+            return n
+        msg.ParseFromString(data)
+        out.header.seqno = n
+        del out.planned.joints.joints[:]
+        out.planned.joints.joints.extend(msg.feedBack.joints.joints)
+        sock.sendto(out.SerializeToString(), addr)
+        n += 1
+
+
+def run_echo(config: Path, duration: float, stats: Path, lockstep: bool) -> str:
+    """The sim answered by the echo client; returns the sim's summary line."""
+    mode = ["--lockstep"] if lockstep else []
+    with EgmProbe() as probe:
+        proc = spawn_sim(
+            config, probe.port, "--duration", str(duration), "--stats", str(stats), *mode
+        )
+        _echo(probe.sock, idle_s=3.0)
+        text, _ = proc.communicate(timeout=60)
+    return text.strip().splitlines()[-1]
+
+
+def run_daemon(
+    config: Path, duration: float, stats: Path, rate: float, out: Path, lockstep: bool
+) -> str:
+    """The sim answered by the daemon (exp1 at `rate`); returns the sim's summary line."""
+    sim_args = ["--duration", str(duration), "--stats", str(stats)]
+    with running_cell(
+        config, out, lockstep=lockstep, rate=rate, exit_when_done=False, sim_args=sim_args
+    ) as cell:
+        cell.sim.wait(timeout=duration * 3 + 120)
+        time.sleep(0.5)  # the sim's last line into sim.log
+    return (out / "sim.log").read_text().strip().splitlines()[-1]
+
+
+def _speed(summary: str) -> str:
+    m = re.search(r"\(([\d.]+) s simulated, ([\d.]+) s wall\)", summary)
+    if not m:
+        return "?"
+    return f"{float(m.group(1)) / float(m.group(2)):.1f}x real time"
+
+
+def _daemon_view(out: Path) -> str:
+    """The daemon's own count of robot cycles it did not step (from its recording)."""
+    try:
+        table = read_recording(out / "run.mcap").cycles["rob1"]
+    except (OSError, KeyError, ValueError) as exc:
+        return f"no recording ({exc})"
+    steps = np.round(np.diff(table.t) / 0.004).astype(int)
+    missed = int(np.sum(steps[steps > 1] - 1))
+    lat = table.latency_s * 1e3
+    return (
+        f"daemon's view: {missed} of {len(table.t) + missed} robot cycles not stepped, step "
+        f"latency p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms"
+    )
+
+
+def _print(name: str, arm: dict[str, Any]) -> None:
+    lat = arm["reply_latency_us"]
+    figures = "  ".join(f"{label} {_us(lat[key])}" for label, key in ROWS)
+    print(
+        f"{name:8s} cycles {arm['cycles']:7d}  replies {arm['replies']:7d}  "
+        f"missed {arm['missed_replies']:5d}   reply latency {figures}"
+    )
+
+
+def _us(value: float | None) -> str:
+    return "   n/a" if value is None else f"{value:7.1f} us"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=600.0, help="simulated s per run")
+    parser.add_argument("--rate", type=float, default=250.0, help="daemon's outer rate, Hz")
+    parser.add_argument(
+        "--config", type=Path, default=REPO / "configs" / "exp1_rigid_circle_long.toml"
+    )
+    parser.add_argument("--lockstep", action="store_true", help="both runs in lockstep")
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    out = args.out or Path(tempfile.mkdtemp(prefix="forceplan-reply-"))
+    out.mkdir(parents=True, exist_ok=True)
+    mode = "lockstep" if args.lockstep else "real time"
+    print(f"machine: {machine()}")
+    print(f"{args.config.name}, {mode}, {args.duration:g} s per run, daemon at {args.rate:g} Hz")
+    echo_sum = run_echo(args.config, args.duration, out / "echo.json", args.lockstep)
+    daemon_sum = run_daemon(
+        args.config, args.duration, out / "daemon.json", args.rate, out / "daemon", args.lockstep
+    )
+    echo = json.loads((out / "echo.json").read_text())["arms"]["rob1"]
+    daemon = json.loads((out / "daemon.json").read_text())["arms"]["rob1"]
+    _print("echo", echo)
+    _print("daemon", daemon)
+    ratios = []
+    for label, key in ROWS:
+        e, d = echo["reply_latency_us"][key], daemon["reply_latency_us"][key]
+        ratios.append(f"{label} {d / e:.2f}" if e and d else f"{label} n/a")
+    print(f"ratio daemon / echo: {'  '.join(ratios)}")
+    if args.lockstep:
+        print(f"speed: echo {_speed(echo_sum)}, daemon {_speed(daemon_sum)}")
+    print(_daemon_view(out / "daemon"))
+    print(f"sim (echo):   {echo_sum}")
+    print(f"sim (daemon): {daemon_sum}")
+    print(f"files: {out}")
+
+
+if __name__ == "__main__":
+    main()
