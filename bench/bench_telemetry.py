@@ -1,6 +1,10 @@
-"""Benchmark: cost of Recorder.write_cycle and file size per minute at 250 Hz.
+"""Benchmark: cost of Recorder.write_cycle in the loop and file size per minute at 250 Hz.
 
-Run: ``.venv/bin/python bench/bench_telemetry.py [--seconds 60] [--compression zstd|lz4|none]``
+Run: ``.venv/bin/python bench/bench_telemetry.py [--seconds 20] [--compression zstd|lz4|none]``
+
+The records are written at 250 Hz of wall time (as the loop writes them), so the writer
+process keeps up as it would in the daemon; then the same records once more in a burst with
+``inline=True`` (the whole cost of a record, framing and compression included, in-process).
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ def records(n: int) -> list[CycleRecord]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seconds", type=float, default=60.0, help="simulated run length")
+    ap.add_argument("--seconds", type=float, default=20.0, help="run length (wall = robot)")
     ap.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
     args = ap.parse_args()
     comp = {
@@ -64,27 +68,35 @@ def main() -> None:
     n = int(args.seconds * RATE_HZ)
     recs = records(n)
     times = np.empty(n)
+    meta = {"experiment": "bench", "outer_rate_hz": 25.0}
+    clock = time.perf_counter
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.mcap"
-        rec = Recorder(path, meta={"experiment": "bench", "outer_rate_hz": 25.0}, compression=comp)
-        clock = time.perf_counter
-        t_all = clock()
+        rec = Recorder(path, meta=meta, compression=comp)
+        t_start = time.monotonic()
         for i, r in enumerate(recs):
             t0 = clock()
             rec.write_cycle(r)
             times[i] = clock() - t0
+            time.sleep(max(0.0, t_start + (i + 1) / RATE_HZ - time.monotonic()))
         t_close = clock()
         rec.close()
         close_s = clock() - t_close
-        total_s = clock() - t_all
         size = path.stat().st_size
+        inline = Path(tmp) / "inline.mcap"
+        t_inline = clock()
+        with Recorder(inline, meta=meta, compression=comp, inline=True) as rec_inline:
+            for r in recs:
+                rec_inline.write_cycle(r)
+        inline_us = (clock() - t_inline) / n * 1e6
     us = times * 1e6
     print(f"{n} cycles ({args.seconds:.0f} s at {RATE_HZ:.0f} Hz), compression={args.compression}")
     print(
-        f"write_cycle: mean {us.mean():.1f} us, median {np.median(us):.1f} us, "
-        f"p99 {np.percentile(us, 99):.1f} us, max {us.max():.0f} us"
+        f"write_cycle (the loop's cost): mean {us.mean():.1f} us, median {np.median(us):.1f} us,"
+        f" p99 {np.percentile(us, 99):.1f} us, max {us.max():.0f} us; drops {rec.drops or 0}"
     )
-    print(f"close(): {close_s * 1e3:.1f} ms; total {total_s:.2f} s")
+    print(f"close() (the writer finishes): {close_s * 1e3:.1f} ms")
+    print(f"the whole cost of a record in-process (inline): {inline_us:.1f} us")
     per_min = size / (args.seconds / 60.0)
     print(f"file: {size / 1e6:.2f} MB -> {per_min / 1e6:.2f} MB per minute at {RATE_HZ:.0f} Hz")
 

@@ -1,326 +1,61 @@
-"""MCAP recorder for the control loop, and a reader back into numpy tables.
+"""MCAP recordings of the control loop: the ``Recorder`` (``recorder``) and the reader back
+into numpy tables.
 
-One JSON message per control step on ``/<arm>/cycle``, state transitions and other events on
-``/events``, and one ``/meta`` message first (config text, rates, experiment name). Messages
-use JSON encoding with a JSON schema, so the ``mcap`` CLI and Foxglove can read the file.
-Non-finite floats are written as ``null`` (JSON has no NaN) and read back as NaN.
+The loop's side packs each cycle into a compact binary record (``cycle_codec``: ROS 1 bytes,
+about 0.4 kB) and writes it into a pipe without blocking; a writer process
+(``recording_process``) frames the records into MCAP, compresses and writes them. A full pipe
+(1 MiB where the system allows, about 9 s of cycles at 250 Hz) drops the record and counts it
+(``Recorder.drops``): the loop never waits for the disk, the compressor or the writer. The
+writer finishes each chunk within ``flush_s`` (0.5 s), so a writer killed outright loses less
+than that; when only the daemon dies (SIGKILL included) the writer sees the pipe close and
+completes the file. Recordings can be split into complete segments (``Recorder.rotate()``,
+``rotate_bytes``, ``rotate_s``; ``recording_segments`` lists them).
 
-The recorder is not thread-safe: call it from the control loop only. ``close()`` writes the
-summary and index; a file from a process killed before ``close()`` lacks them (``mcap recover``
-can rebuild it) and loses at most the last, unfinished chunk.
+Cycles are ROS 1 messages with a ros1msg schema; events and /meta are JSON with a JSON schema:
+the ``mcap`` CLI, Foxglove and the rosbags library read the files without forceplan. The
+reader also reads the JSON cycle records of older recordings (non-finite floats were written
+as null there and read back as NaN), and an unfinished file up to its last complete chunk.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Any, Final, Self
+from typing import Any
 
 import numpy as np
-from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
 from numpy.typing import NDArray
 
+from forceplan.service.analysis.cycle_codec import CYCLE_MESSAGE_ENCODING, decode_cycle
+from forceplan.service.analysis.recorder import Recorder
+from forceplan.service.analysis.recording_writer import segment_path
+from forceplan.service.analysis.records import (
+    EVENTS_TOPIC,
+    META_TOPIC,
+    VECTOR_FIELDS,
+    CycleRecord,
+    Event,
+    cycle_topic,
+)
+
 __all__ = [
+    "VECTOR_FIELDS",
     "CycleRecord",
     "CycleTable",
     "Event",
     "Recorder",
     "Recording",
+    "cycle_topic",
     "read_recording",
+    "recording_segments",
 ]
 
 FloatArray = NDArray[np.float64]
-
-META_TOPIC: Final = "/meta"
-EVENTS_TOPIC: Final = "/events"
-CYCLE_SCHEMA_NAME: Final = "forceplan.Cycle"
-EVENT_SCHEMA_NAME: Final = "forceplan.Event"
-META_SCHEMA_NAME: Final = "forceplan.Meta"
-PROFILE: Final = "forceplan"
-
-
-def cycle_topic(arm: str) -> str:
-    """The channel (topic) of an arm's cycle records."""
-    return f"/{arm}/cycle"
-
-
-@dataclass(frozen=True, slots=True)
-class CycleRecord:
-    """One control step of one arm. SI units; positions are the TCP in the world frame."""
-
-    t: float  # robot time, s
-    arm: str
-    state: str  # supervisor state name
-    q: list[float]  # rad, measured joints (6)
-    q_d: list[float]  # rad, commanded joints (6)
-    x: list[float]  # m, measured TCP position (3)
-    x_0: list[float]  # m, nominal trajectory (3)
-    x_d: list[float]  # m, commanded reference x_0 + x_f (3)
-    f: list[float]  # N, processed force in the task frame (3)
-    f_d: list[float]  # N, desired force in the task frame (3)
-    e_f: list[float]  # N, f_d − f (3)
-    x_f: list[float]  # m, force correction (3)
-    outer: bool  # True if the outer (force/motion) law ran this step
-    latency_s: float  # s, feedback received → command sent (wall clock)
-    extra: dict[str, float] = field(default_factory=dict)  # optional named scalars
-
-
-#: Vector fields of a cycle and their nominal width (used for empty tables).
-VECTOR_FIELDS: Final[dict[str, int]] = {
-    "q": 6,
-    "q_d": 6,
-    "x": 3,
-    "x_0": 3,
-    "x_d": 3,
-    "f": 3,
-    "f_d": 3,
-    "e_f": 3,
-    "x_f": 3,
-}
-
-_UNITS: Final[dict[str, str]] = {
-    "t": "s",
-    "q": "rad",
-    "q_d": "rad",
-    "x": "m",
-    "x_0": "m",
-    "x_d": "m",
-    "f": "N",
-    "f_d": "N",
-    "e_f": "N",
-    "x_f": "m",
-    "latency_s": "s",
-}
-
-_NUMBER: Final[dict[str, Any]] = {"type": ["number", "null"]}
-
-
-def _cycle_schema() -> dict[str, Any]:
-    props: dict[str, Any] = {
-        "t": {**_NUMBER, "description": "robot time [s]"},
-        "arm": {"type": "string"},
-        "state": {"type": "string", "description": "supervisor state"},
-    }
-    for name, width in VECTOR_FIELDS.items():
-        props[name] = {
-            "type": "array",
-            "items": _NUMBER,
-            "minItems": width,
-            "maxItems": width,
-            "description": f"[{_UNITS[name]}]",
-        }
-    props["outer"] = {"type": "boolean", "description": "outer law ran this step"}
-    props["latency_s"] = {**_NUMBER, "description": "feedback to command, wall [s]"}
-    props["extra"] = {"type": "object", "additionalProperties": _NUMBER}
-    return {
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": CYCLE_SCHEMA_NAME,
-        "type": "object",
-        "properties": props,
-        "required": [f.name for f in fields(CycleRecord)],
-    }
-
-
-_EVENT_SCHEMA: Final[dict[str, Any]] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": EVENT_SCHEMA_NAME,
-    "type": "object",
-    "properties": {
-        "t": {**_NUMBER, "description": "robot time [s]"},
-        "arm": {"type": "string"},
-        "kind": {"type": "string"},
-        "detail": {"type": "string"},
-    },
-    "required": ["t", "arm", "kind", "detail"],
-}
-
-_META_SCHEMA: Final[dict[str, Any]] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": META_SCHEMA_NAME,
-    "type": "object",
-}
-
-
-def _to_ns(t: float) -> int:
-    """Robot time (s) → MCAP log time (ns, unsigned); negative or non-finite → 0."""
-    if not t > 0.0 or math.isinf(t):
-        return 0
-    return round(t * 1e9)
-
-
-def _json_default(obj: object) -> Any:
-    """Let numpy values through ``json.dumps`` (only called for unknown types)."""
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def _finite_or_none(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite_or_none(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite_or_none(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _finite_or_none(obj.tolist())
-    if isinstance(obj, np.floating):
-        return _finite_or_none(float(obj))
-    return obj
-
-
-def _dumps(obj: dict[str, Any]) -> bytes:
-    """Compact JSON; NaN/±inf become null (checked cheaply on the encoded text)."""
-    s = json.dumps(obj, separators=(",", ":"), default=_json_default)
-    if "NaN" in s or "Infinity" in s:  # rare: re-encode strictly
-        s = json.dumps(
-            _finite_or_none(obj), separators=(",", ":"), default=_json_default, allow_nan=False
-        )
-    return s.encode()
-
-
-class Recorder:
-    """Writes a forceplan MCAP recording. A context manager; ``close()`` is idempotent.
-
-    ``meta`` must be JSON-serialisable (numpy values and paths are converted). The report
-    reads ``experiment`` (str) and ``outer_rate_hz`` (float) from it. Small chunks (64 KiB,
-    about 0.8 s at 250 Hz) keep the occasional chunk-compression stall under ~1 ms.
-    """
-
-    def __init__(
-        self,
-        path: Path,
-        *,
-        meta: dict[str, Any],
-        chunk_size: int = 64 * 1024,
-        compression: CompressionType = CompressionType.ZSTD,
-    ) -> None:
-        self._path = Path(path)
-        self._stream: IO[bytes] = open(self._path, "wb")  # noqa: SIM115 - closed in close()
-        try:
-            self._writer = Writer(self._stream, chunk_size=chunk_size, compression=compression)
-            self._writer.start(profile=PROFILE, library="forceplan")
-            self._cycle_schema = self._register_schema(CYCLE_SCHEMA_NAME, _cycle_schema())
-            event_schema = self._register_schema(EVENT_SCHEMA_NAME, _EVENT_SCHEMA)
-            meta_schema = self._register_schema(META_SCHEMA_NAME, _META_SCHEMA)
-            self._events_channel = self._register_channel(EVENTS_TOPIC, event_schema)
-            meta_channel = self._register_channel(META_TOPIC, meta_schema)
-            self._writer.add_message(meta_channel, log_time=0, data=_dumps(meta), publish_time=0)
-        except BaseException:
-            self._stream.close()
-            raise
-        self._channels: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
-        self._closed = False
-        self._cycles_written = 0
-
-    def _register_schema(self, name: str, schema: dict[str, Any]) -> int:
-        data = json.dumps(schema).encode()
-        return int(self._writer.register_schema(name=name, encoding="jsonschema", data=data))
-
-    def _register_channel(self, topic: str, schema_id: int) -> int:
-        return int(
-            self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
-        )
-
-    @property
-    def path(self) -> Path:
-        """The file being written."""
-        return self._path
-
-    @property
-    def closed(self) -> bool:
-        """True after :meth:`close`."""
-        return self._closed
-
-    @property
-    def cycles_written(self) -> int:
-        """Number of cycle records written so far (all arms)."""
-        return self._cycles_written
-
-    def _add(self, channel: int, t: float, data: bytes) -> None:
-        if self._closed:
-            raise RuntimeError(f"recorder for {self._path} is closed")
-        seq = self._seq.get(channel, 0)
-        self._seq[channel] = seq + 1
-        ns = _to_ns(t)
-        self._writer.add_message(channel, log_time=ns, data=data, publish_time=ns, sequence=seq)
-
-    def write_cycle(self, rec: CycleRecord) -> None:
-        """Record one control step on ``/<arm>/cycle`` (log time = robot time)."""
-        channel = self._channels.get(rec.arm)
-        if channel is None:
-            if self._closed:
-                raise RuntimeError(f"recorder for {self._path} is closed")
-            channel = self._register_channel(cycle_topic(rec.arm), self._cycle_schema)
-            self._channels[rec.arm] = channel
-        data = _dumps(
-            {
-                "t": rec.t,
-                "arm": rec.arm,
-                "state": rec.state,
-                "q": rec.q,
-                "q_d": rec.q_d,
-                "x": rec.x,
-                "x_0": rec.x_0,
-                "x_d": rec.x_d,
-                "f": rec.f,
-                "f_d": rec.f_d,
-                "e_f": rec.e_f,
-                "x_f": rec.x_f,
-                "outer": rec.outer,
-                "latency_s": rec.latency_s,
-                "extra": rec.extra,
-            }
-        )
-        self._add(channel, rec.t, data)
-        self._cycles_written += 1
-
-    def write_event(self, t: float, arm: str, kind: str, detail: str) -> None:
-        """Record an event (state transition, fault, …) on ``/events``."""
-        data = _dumps({"t": t, "arm": arm, "kind": kind, "detail": detail})
-        self._add(self._events_channel, t, data)
-
-    def close(self) -> None:
-        """Finish the file (summary, indexes) and close it. Safe to call twice."""
-        if self._closed:
-            return
-        self._closed = True
-        finish: Callable[[], None] = self._writer.finish  # untyped in mcap
-        try:
-            finish()
-        finally:
-            self._stream.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-@dataclass(frozen=True, slots=True)
-class Event:
-    """A recorded event."""
-
-    t: float
-    arm: str
-    kind: str
-    detail: str
 
 
 @dataclass(frozen=True, eq=False)
@@ -404,34 +139,73 @@ def _dict_get(row: Any, name: str) -> Any:
     return row.get(name)
 
 
+def _messages(stream: Any) -> tuple[Iterator[tuple[Any, Any, Any]], bool]:
+    """(schema, channel, message) in log-time order, and whether the file is complete. An
+    unfinished file (no summary: its writer was killed) is read in file order up to its last
+    complete record."""
+    reader = make_reader(stream)
+    try:
+        summary = reader.get_summary()
+    except (McapError, ValueError, EOFError):
+        summary = None
+    if summary is not None:
+        return reader.iter_messages(log_time_order=True), True
+    stream.seek(0)
+    return _until_cut(NonSeekingReader(stream).iter_messages(log_time_order=False)), False
+
+
+def _until_cut(messages: Iterator[tuple[Any, Any, Any]]) -> Iterator[tuple[Any, Any, Any]]:
+    try:
+        yield from messages
+    except (McapError, ValueError, EOFError):  # the cut at the end of an unfinished file
+        return
+
+
+def _event(data: bytes) -> Event:
+    d = json.loads(data)
+    t = d.get("t")
+    return Event(
+        t=math.nan if t is None else float(t),
+        arm=str(d.get("arm", "")),
+        kind=str(d.get("kind", "")),
+        detail=str(d.get("detail", "")),
+    )
+
+
 def read_recording(path: Path) -> Recording:
-    """Read a forceplan MCAP file (messages in log-time order)."""
+    """Read one forceplan MCAP file (one segment of a rotated recording)."""
     meta: dict[str, Any] = {}
     rows: dict[str, list[dict[str, Any]]] = {}
     events: list[Event] = []
     with open(path, "rb") as stream:
-        reader = make_reader(stream)
-        complete = reader.get_summary() is not None
-        for _schema, channel, message in reader.iter_messages(log_time_order=True):
+        messages, complete = _messages(stream)
+        for _schema, channel, message in messages:
             topic: str = channel.topic
             if topic == META_TOPIC:
                 meta = json.loads(message.data)
             elif topic == EVENTS_TOPIC:
-                d = json.loads(message.data)
-                t = d.get("t")
-                events.append(
-                    Event(
-                        t=math.nan if t is None else float(t),
-                        arm=str(d.get("arm", "")),
-                        kind=str(d.get("kind", "")),
-                        detail=str(d.get("detail", "")),
-                    )
-                )
+                events.append(_event(message.data))
             elif topic.endswith("/cycle"):
-                d = json.loads(message.data)
+                if channel.message_encoding == CYCLE_MESSAGE_ENCODING:
+                    d = decode_cycle(message.data)
+                else:  # JSON, as recordings before the binary records
+                    d = json.loads(message.data)
                 rows.setdefault(str(d.get("arm", topic[1:-6])), []).append(d)
+    if not complete:
+        events.sort(key=lambda e: e.t)
+        for r in rows.values():
+            r.sort(key=lambda d: d.get("t") or 0.0)
     cycles = {arm: _build_table(arm, r, _dict_get) for arm, r in rows.items()}
     return Recording(meta=meta, cycles=cycles, events=events, complete=complete)
+
+
+def recording_segments(first: Path) -> list[Path]:
+    """The files of a recording that starts at ``first``, in order (``first`` itself, then
+    ``<stem>-001<suffix>``, ...), as far as they exist."""
+    out: list[Path] = []
+    while (path := segment_path(Path(first), len(out))).exists():
+        out.append(path)
+    return out
 
 
 def iter_topics(path: Path) -> Iterable[str]:

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from forceplan.service.analysis.telemetry import CycleRecord, CycleTable, Recorder, read_recording
 
@@ -69,6 +71,8 @@ def test_round_trip(tmp_path: Path) -> None:
 
 
 def test_readable_by_plain_mcap_reader_with_schema(tmp_path: Path) -> None:
+    """A reader that knows only the file decodes it: the cycle channel is ROS 1 with its
+    ros1msg schema in the file, which the rosbags library (not ours) turns into a decoder."""
     path = tmp_path / "run.mcap"
     with Recorder(path, meta=META) as rec:
         for k in range(10):
@@ -81,16 +85,23 @@ def test_readable_by_plain_mcap_reader_with_schema(tmp_path: Path) -> None:
         topics = {c.topic: c for c in summary.channels.values()}
         assert set(topics) >= {"/meta", "/events", "/rob1/cycle"}
         ch = topics["/rob1/cycle"]
-        assert ch.message_encoding == "json"
+        assert ch.message_encoding == "ros1"
         schema = summary.schemas[ch.schema_id]
-        assert schema.encoding == "jsonschema"
-        js = json.loads(schema.data)
-        assert js["type"] == "object"
-        assert {"t", "q", "x_d", "f", "e_f", "outer"} <= set(js["required"])
+        assert schema.encoding == "ros1msg" and schema.name == "forceplan/Cycle"
+        events_schema = summary.schemas[topics["/events"].schema_id]
+        assert events_schema.encoding == "jsonschema"
+        assert json.loads(events_schema.data)["required"] == ["t", "arm", "kind", "detail"]
         msgs = list(reader.iter_messages(topics=["/rob1/cycle"]))
     assert [m.log_time for _, _, m in msgs] == [round(0.004 * k * 1e9) for k in range(10)]
-    first = json.loads(msgs[0][2].data)
-    assert first["arm"] == "rob1" and len(first["q"]) == 6
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(schema.data.decode(), "forceplan/msg/Cycle"))
+    decoded: Any = store.deserialize_ros1(msgs[3][2].data, "forceplan/msg/Cycle")  # dynamic
+    want = make_record(3)
+    assert decoded.arm == "rob1" and decoded.state == want.state and decoded.t == want.t
+    np.testing.assert_array_equal(decoded.q, want.q)
+    np.testing.assert_array_equal(decoded.x_d, want.x_d)
+    assert bool(decoded.outer) == want.outer and decoded.latency_s == want.latency_s
+    assert list(decoded.extra_names) == ["k"] and list(decoded.extra_values) == [3.0]
     # the first message in the file is /meta
     with open(path, "rb") as f:
         _s, ch0, m0 = next(iter(make_reader(f).iter_messages(log_time_order=False)))
@@ -115,20 +126,23 @@ def test_file_complete_after_exception_in_with(tmp_path: Path) -> None:
         rec.write_cycle(make_record(1))
 
 
-def test_non_finite_values_become_null_and_read_as_nan(tmp_path: Path) -> None:
+def test_non_finite_values_round_trip(tmp_path: Path) -> None:
+    """Cycles are binary: NaN and infinities come back as they were; in JSON events they are
+    null (strict JSON) and read back as NaN."""
     path = tmp_path / "nan.mcap"
     bad = make_record(1, f=[math.nan, 1.0, math.inf], latency_s=math.nan)
     with Recorder(path, meta=META) as rec:
         rec.write_cycle(bad)
         rec.write_cycle(make_record(2, extra={"other": 2.0}))
+        rec.write_event(math.nan, "rob1", "fault", "force signal lost")
     with open(path, "rb") as f:
-        raw = [m.data for _, _, m in make_reader(f).iter_messages(topics=["/rob1/cycle"])]
-    doc = json.loads(raw[0])  # strict JSON: no NaN tokens
-    assert b"NaN" not in raw[0] and b"Infinity" not in raw[0]
-    assert doc["f"] == [None, 1.0, None]
-    table = read_recording(path).cycles["rob1"]
-    assert math.isnan(table.f[0, 0]) and table.f[0, 1] == 1.0 and math.isnan(table.f[0, 2])
+        raw = [m.data for _, _, m in make_reader(f).iter_messages(topics=["/events"])]
+    assert b"NaN" not in raw[0] and json.loads(raw[0])["t"] is None
+    out = read_recording(path)
+    table = out.cycles["rob1"]
+    assert math.isnan(table.f[0, 0]) and table.f[0, 1] == 1.0 and table.f[0, 2] == math.inf
     assert math.isnan(table.latency_s[0])
+    assert math.isnan(out.events[0].t)
     # extras missing in a row read back as NaN
     assert table.extra["k"][0] == 1.0 and math.isnan(table.extra["k"][1])
     assert math.isnan(table.extra["other"][0]) and table.extra["other"][1] == 2.0
