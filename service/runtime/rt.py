@@ -1,0 +1,194 @@
+"""Interpreter and scheduler set-up for the control loop, once start-up is over.
+
+``prepare(RealtimeOptions.from_environ(os.environ))``, called in the loop's thread after the
+models are built and the links, the recorder and zenoh are up:
+
+- garbage collector: one full collection, then ``gc.freeze()`` (everything alive after
+  start-up moves to the permanent generation, which later collections do not traverse), and
+  no automatic full collections (generation-2 threshold out of reach); the young generations
+  still collect as usual. ``collect_when_idle()`` runs the full collection between tasks.
+- ``sys.setswitchinterval``: how long the loop waits for the GIL held by another thread (a
+  zenoh callback) before it forces a switch (Python's default 5 ms is more than a cycle).
+- optional, when the user grants it (``FORCEPLAN_RT_*``, see ``RealtimeOptions``):
+  SCHED_FIFO for the loop's thread (with SCHED_RESET_ON_FORK, so child processes such as the
+  recording writer run normally), ``mlockall`` (pages never swapped out; on-fault, so nothing
+  is faulted in ahead), and the CPUs the loop's thread may run on. Each one that is not
+  permitted is skipped with one log line; nothing here raises for lack of privilege.
+
+Linux scheduling calls with pid 0 act on the calling thread only: threads started before
+``prepare`` keep their scheduling; threads the loop's thread starts afterwards inherit it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import logging
+import os
+import resource
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Final
+
+__all__ = ["RealtimeOptions", "collect_when_idle", "prepare"]
+
+log = logging.getLogger("forceplan.rt")
+
+NO_FULL_COLLECTIONS: Final = 1 << 30  # generation-2 threshold: never reached
+_MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4  # Linux <sys/mman.h>
+
+
+@dataclass(frozen=True)
+class RealtimeOptions:
+    """What ``prepare`` does. From the environment (``from_environ``):
+
+    - ``FORCEPLAN_RT_PRIORITY``: SCHED_FIFO priority 1-99 for the loop (unset: normal);
+    - ``FORCEPLAN_RT_CPUS``: CPUs for the loop, e.g. ``1`` or ``2,3`` or ``2-3``;
+    - ``FORCEPLAN_RT_MLOCK``: ``1`` to lock the process's memory;
+    - ``FORCEPLAN_RT_GC``: ``0`` to leave the garbage collector alone;
+    - ``FORCEPLAN_RT_SWITCH_INTERVAL_US``: the GIL switch interval (default 1000 µs).
+    """
+
+    fifo_priority: int | None = None
+    cpus: frozenset[int] | None = None
+    lock_memory: bool = False
+    freeze_gc: bool = True
+    switch_interval_s: float | None = 1e-3
+
+    @classmethod
+    def from_environ(cls, env: Mapping[str, str]) -> RealtimeOptions:
+        """Raises ValueError naming the variable for a value that does not parse."""
+        priority = _int(env, "FORCEPLAN_RT_PRIORITY")
+        if priority is not None and not 1 <= priority <= 99:
+            raise ValueError(f"FORCEPLAN_RT_PRIORITY must be 1-99, got {priority}")
+        interval_us = _int(env, "FORCEPLAN_RT_SWITCH_INTERVAL_US")
+        if interval_us is not None and interval_us <= 0:
+            raise ValueError(f"FORCEPLAN_RT_SWITCH_INTERVAL_US must be > 0, got {interval_us}")
+        return cls(
+            fifo_priority=priority,
+            cpus=_cpus(env.get("FORCEPLAN_RT_CPUS", "")),
+            lock_memory=_flag(env, "FORCEPLAN_RT_MLOCK", False),
+            freeze_gc=_flag(env, "FORCEPLAN_RT_GC", True),
+            switch_interval_s=1e-3 if interval_us is None else interval_us * 1e-6,
+        )
+
+
+def _int(env: Mapping[str, str], name: str) -> int | None:
+    text = env.get(name, "").strip()
+    if not text:
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"{name} must be an integer, got {text!r}") from None
+
+
+def _flag(env: Mapping[str, str], name: str, default: bool) -> bool:
+    text = env.get(name, "").strip().lower()
+    if not text:
+        return default
+    if text in ("1", "true", "yes", "on"):
+        return True
+    if text in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"{name} must be 0 or 1, got {text!r}")
+
+
+def _cpus(text: str) -> frozenset[int] | None:
+    text = text.strip()
+    if not text:
+        return None
+    out: set[int] = set()
+    try:
+        for part in text.split(","):
+            lo, sep, hi = part.strip().partition("-")
+            out.update(range(int(lo), int(hi) + 1) if sep else [int(lo)])
+    except ValueError:
+        raise ValueError(
+            f"FORCEPLAN_RT_CPUS must be like '1', '2,3' or '2-3', got {text!r}"
+        ) from None
+    if not out or min(out) < 0:
+        raise ValueError(f"FORCEPLAN_RT_CPUS must name CPUs >= 0, got {text!r}")
+    return frozenset(out)
+
+
+def prepare(options: RealtimeOptions) -> list[str]:
+    """Apply ``options`` to this process and the calling thread; one line per step, each
+    also logged (what was done, or why it was skipped)."""
+    lines: list[str] = []
+    if options.freeze_gc:
+        lines.append(_freeze_gc())
+    if options.switch_interval_s is not None:
+        sys.setswitchinterval(options.switch_interval_s)
+        lines.append(f"GIL switch interval {options.switch_interval_s * 1e6:.0f} us")
+    if options.cpus is not None:
+        lines.append(_pin(options.cpus))
+    if options.lock_memory:
+        lines.append(_lock_memory())
+    if options.fifo_priority is not None:
+        lines.append(_fifo(options.fifo_priority))
+    for line in lines:
+        log.info("rt: %s", line)
+    return lines
+
+
+def _freeze_gc() -> str:
+    start = time.perf_counter()
+    gc.collect()
+    gc.freeze()
+    gen0, gen1, _ = gc.get_threshold()
+    gc.set_threshold(gen0, gen1, NO_FULL_COLLECTIONS)
+    ms = (time.perf_counter() - start) * 1e3
+    return (
+        f"gc: {gc.get_freeze_count()} start-up objects frozen ({ms:.0f} ms),"
+        f" no automatic full collections"
+    )
+
+
+def collect_when_idle() -> float:
+    """A full collection (between tasks, when a pause costs nothing); its duration, s."""
+    start = time.perf_counter()
+    gc.collect()
+    return time.perf_counter() - start
+
+
+def _pin(cpus: frozenset[int]) -> str:
+    if not hasattr(os, "sched_setaffinity"):
+        return "CPU affinity: not supported here, skipped"
+    try:
+        os.sched_setaffinity(0, cpus)
+    except OSError as exc:
+        return f"CPU affinity {sorted(cpus)}: not permitted ({exc.strerror}), skipped"
+    return f"CPU affinity: loop thread on CPUs {sorted(os.sched_getaffinity(0))}"
+
+
+def _lock_memory() -> str:
+    soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+    if os.geteuid() != 0 and soft != resource.RLIM_INFINITY:
+        # with MCL_FUTURE a limited RLIMIT_MEMLOCK would make later allocations fail
+        return f"mlockall: RLIMIT_MEMLOCK is {soft} bytes, not unlimited (LimitMEMLOCK=), skipped"
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return "mlockall: no C library found, skipped"
+    libc = ctypes.CDLL(name, use_errno=True)
+    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT) != 0:
+        err = ctypes.get_errno()
+        return f"mlockall: not permitted ({os.strerror(err)}), skipped"
+    return "mlockall: memory locked (current and future pages, on fault)"
+
+
+def _fifo(priority: int) -> str:
+    if not hasattr(os, "SCHED_FIFO"):
+        return "SCHED_FIFO: not supported here, skipped"
+    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except OSError as exc:
+        return (
+            f"SCHED_FIFO {priority}: not permitted ({exc.strerror}; LimitRTPRIO= or"
+            f" CAP_SYS_NICE), skipped"
+        )
+    return f"SCHED_FIFO priority {priority} for the loop thread (children reset on fork)"

@@ -1,0 +1,102 @@
+"""forceplan.service.runtime.rt: options from the environment, and prepare() in a process of
+its own (it changes the interpreter and the scheduling of the thread that calls it)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from forceplan.service.runtime.rt import RealtimeOptions
+from tests.integration.processes import REPO
+
+PROBE = """
+import gc, json, os, sys
+from forceplan.service.runtime.rt import RealtimeOptions, collect_when_idle, prepare
+junk = [[i] for i in range(10000)]
+lines = prepare(RealtimeOptions.from_environ(os.environ))
+print(json.dumps({
+    "lines": lines,
+    "threshold": gc.get_threshold(),
+    "frozen": gc.get_freeze_count(),
+    "interval": sys.getswitchinterval(),
+    "affinity": sorted(os.sched_getaffinity(0)),
+    "policy": os.sched_getscheduler(0),
+    "idle_s": collect_when_idle(),
+}))
+"""
+
+
+def _run(env: dict[str, str]) -> dict[str, object]:
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE],
+        env={**os.environ, "PYTHONPATH": str(REPO), **env},
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    result: dict[str, object] = json.loads(out.stdout)
+    return result
+
+
+def test_defaults_freeze_the_gc_and_stop_full_collections() -> None:
+    got = _run({})
+    threshold = got["threshold"]
+    assert isinstance(threshold, list) and threshold[2] >= 1 << 30
+    assert isinstance(got["frozen"], int) and got["frozen"] > 10000
+    assert got["interval"] == pytest.approx(1e-3)
+    assert got["policy"] == os.SCHED_OTHER  # nothing asked: normal scheduling
+    assert isinstance(got["idle_s"], float) and got["idle_s"] >= 0.0
+
+
+def test_privileged_steps_apply_or_say_why_not() -> None:
+    """Affinity to one allowed CPU always works; FIFO and mlockall depend on the machine's
+    grants: either applied or skipped with a reason, never an exception."""
+    cpu = min(os.sched_getaffinity(0))
+    got = _run(
+        {
+            "FORCEPLAN_RT_PRIORITY": "10",
+            "FORCEPLAN_RT_CPUS": str(cpu),
+            "FORCEPLAN_RT_MLOCK": "1",
+            "FORCEPLAN_RT_GC": "0",
+            "FORCEPLAN_RT_SWITCH_INTERVAL_US": "500",
+        }
+    )
+    lines = got["lines"]
+    assert isinstance(lines, list)
+    assert not any(line.startswith("gc:") for line in lines)
+    assert got["affinity"] == [cpu] and got["interval"] == pytest.approx(5e-4)
+    fifo = next(line for line in lines if "SCHED_FIFO" in line)
+    policy = got["policy"]
+    assert isinstance(policy, int)
+    reset = getattr(os, "SCHED_RESET_ON_FORK", 0)
+    assert ("skipped" in fifo) == (policy & ~reset != os.SCHED_FIFO)
+    if "skipped" not in fifo:
+        assert policy & reset  # the recorder's writer process will run normally
+    assert any(line.startswith("mlockall") for line in lines)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        ("FORCEPLAN_RT_PRIORITY", "100", "1-99"),
+        ("FORCEPLAN_RT_PRIORITY", "high", "integer"),
+        ("FORCEPLAN_RT_CPUS", "1,a", "FORCEPLAN_RT_CPUS"),
+        ("FORCEPLAN_RT_MLOCK", "maybe", "0 or 1"),
+        ("FORCEPLAN_RT_SWITCH_INTERVAL_US", "0", "> 0"),
+    ],
+)
+def test_bad_environment_values_name_the_variable(name: str, value: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message) as info:
+        RealtimeOptions.from_environ({name: value})
+    assert name in str(info.value)
+
+
+def test_cpu_lists_and_ranges() -> None:
+    options = RealtimeOptions.from_environ({"FORCEPLAN_RT_CPUS": "0, 2-3"})
+    assert options.cpus == frozenset({0, 2, 3})
+    assert RealtimeOptions.from_environ({}) == RealtimeOptions()
