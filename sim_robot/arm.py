@@ -262,6 +262,7 @@ def _skew(a: F64) -> F64:
 
 
 def _quat(rot: F64) -> F64:
-    qt = pin.Quaternion(rot)
+    # Fortran order: pinocchio's Quaternion(matrix) leaks ~76 B a call for a C-ordered array
+    qt = pin.Quaternion(np.asfortranarray(rot))
     qt.normalize()
     return np.array([qt.w, qt.x, qt.y, qt.z])
