@@ -41,7 +41,7 @@ from forceplan.service.analysis.recording_writer import (
 )
 from forceplan.service.analysis.records import CycleRecord
 
-__all__ = ["Recorder"]
+__all__ = ["DEFAULT_ROTATE_BYTES", "Recorder"]
 
 log = logging.getLogger("forceplan.recorder")
 
@@ -49,6 +49,9 @@ _PIPE_BYTES: Final = 1 << 20  # asked for; Linux grants up to /proc/sys/fs/pipe-
 _F_SETPIPE_SZ: Final = 1031  # Linux fcntl command (also fcntl.F_SETPIPE_SZ where exported)
 _MAX_DETAIL: Final = 1000  # characters of an event's detail kept: its frame stays atomic
 _CLOSE_TIMEOUT_S: Final = 60.0
+DEFAULT_ROTATE_BYTES: Final = 512 << 20
+"""A new segment past 512 MiB (about 6 h at 250 Hz): the writer's index of a file grows with
+the file (about 0.13 MB/min at 250 Hz), so a daemon running for weeks needs segments."""
 _PACKAGE_ROOT: Final = Path(__file__).resolve().parents[2]  # holds forceplan/ (the links)
 _COMPRESSION: Final = {
     CompressionType.ZSTD: "zstd",
@@ -115,7 +118,8 @@ class Recorder:
         chunk_size: bytes of records per compressed MCAP chunk (64 KiB: about 0.6 s).
         compression: of the chunks.
         flush_s: wall seconds after which the open chunk is written anyway.
-        rotate_bytes, rotate_s: start a new segment past this size or age (None: never).
+        rotate_bytes, rotate_s: start a new segment past this size or age (None: never); by
+            default past ``DEFAULT_ROTATE_BYTES``.
         on_full: ``"drop"`` (the control loop) or ``"block"`` when the pipe is full.
         inline: write in this process, synchronously (no writer process).
     """
@@ -128,7 +132,7 @@ class Recorder:
         chunk_size: int = 64 * 1024,
         compression: CompressionType = CompressionType.ZSTD,
         flush_s: float = 0.5,
-        rotate_bytes: int | None = None,
+        rotate_bytes: int | None = DEFAULT_ROTATE_BYTES,
         rotate_s: float | None = None,
         on_full: Literal["drop", "block"] = "drop",
         inline: bool = False,
