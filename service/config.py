@@ -1,88 +1,52 @@
-"""The service's view of an experiment file, validated with pydantic.
+"""The daemon's view of an experiment file, validated with pydantic.
 
-The file has `[cell]` (shared with the sim), `[controller]`, `[task]` and `[safety]`; the sim's
-`[sim]` table is ignored here. A broken file raises `ConfigError` naming the field.
+The file has `[cell]` (shared with the sim: `forceplan.adapters.cellfile`), and the daemon's
+own `[controller]`, `[task]` and `[safety]`; the sim's `[sim]` table is ignored here. A broken
+file raises `ConfigError` naming the file and the field, on one line.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
-Vec3 = tuple[float, float, float]
+from forceplan.adapters.cellfile import (
+    CellConfig,
+    FileModel,
+    Vec3,
+    parse_toml,
+    read_text,
+    validate,
+)
+from forceplan.adapters.cellfile import ConfigError as ConfigError
+from forceplan.service.cooperative_config import CooperativeTaskConfig
+from forceplan.service.profiles import ForceProfile
+
 ROBOT_CYCLE_HZ = 250.0
-
-
-class ConfigError(ValueError):
-    """An experiment file that cannot be used; the message names the file and the field."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class ArmConfig(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
-    base_xyz: Vec3 = (0.0, 0.0, 0.0)
-    base_rpy: Vec3 = (0.0, 0.0, 0.0)
-    egm_port: int = Field(ge=1, le=65535)
-    # ABB measures axis 3 from the horizontal on parallel-linkage arms (IRB 2400): EGM joints
-    # are then converted at the wire (adapters/egm/axes.py).
-    j23_coupled: bool = False
-
-
-class ToolConfig(_Strict):
-    tcp_xyz: Vec3
-    tcp_rpy: Vec3 = (0.0, 0.0, 0.0)
-    mass: float = Field(ge=0.0, le=50.0)
-    com_xyz: Vec3 = (0.0, 0.0, 0.0)
-    tip_radius: float = Field(default=0.0, ge=0.0)
-
-
-class SurfaceConfig(_Strict):
-    """A plane through `point` with outward unit `normal` (towards the robot)."""
-
-    point: Vec3
-    normal: Vec3
-
-    @field_validator("normal")
-    @classmethod
-    def _unit(cls, value: Vec3) -> Vec3:
-        norm = math.sqrt(sum(c * c for c in value))
-        if not math.isfinite(norm) or norm < 1e-9:
-            raise ValueError("normal must be a non-zero finite vector")
-        if abs(norm - 1.0) > 1e-3:
-            raise ValueError(f"normal must be a unit vector (its norm is {norm:.6f})")
-        x, y, z = (c / norm for c in value)
-        return (x, y, z)
-
-
-class CellConfig(BaseModel):
-    # extra="ignore": the sim may keep its own keys in [cell] (e.g. surface kind).
-    model_config = ConfigDict(extra="ignore", frozen=True)
-    name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
-    urdf: str
-    arms: list[ArmConfig] = Field(min_length=1)
-    tool: ToolConfig
-    surface: SurfaceConfig | None = None
-
-    @model_validator(mode="after")
-    def _unique_arms(self) -> CellConfig:
-        names = [arm.name for arm in self.arms]
-        if len(set(names)) != len(names):
-            raise ValueError(f"arm names must be unique, got {names}")
-        return self
 
 
 Gain = float | Vec3
 
 
-class ControllerConfig(_Strict):
+class NetFtSourceConfig(FileModel):
+    """An arm's F/T sensor read as an ATI Net F/T box over RDT (instead of EGM's measuredForce).
+    The sensor frame is the flange (tool0), as for the EGM source."""
+
+    kind: Literal["netft"] = "netft"
+    host: str = "127.0.0.1"
+    port: int = Field(default=49152, ge=1, le=65535)
+    counts_per_force: float = Field(default=1.0e6, gt=0.0)  # the box's cfgcpf
+    counts_per_torque: float = Field(default=1.0e6, gt=0.0)  # cfgcpt
+    rate_hz: float = Field(default=1000.0, ge=0.0)  # the box's output rate (0: unknown)
+    use: Literal["newest", "mean"] = "newest"  # or the mean of the samples since the last cycle
+    max_age: float = Field(default=0.05, gt=0.0)  # s: an older newest sample is stale
+
+
+class ControllerConfig(FileModel):
     """The outer force/motion loop (paper eq. 22–24). Gains in SI: m/N and m/(N·s).
 
     Per-axis gains are given in the task frame (t1, t2, n): the contact normal is the third.
@@ -98,6 +62,8 @@ class ControllerConfig(_Strict):
     speed_feedforward: bool = True
     wrench_cutoff_hz: float = Field(default=30.0, gt=0.0)
     zenoh_endpoints: tuple[str, ...] = ()
+    # Per arm: where its force comes from; an arm not named here uses EGM's measuredForce.
+    force_sources: dict[str, NetFtSourceConfig] = Field(default_factory=dict)
 
     @field_validator("outer_rate_hz")
     @classmethod
@@ -127,12 +93,12 @@ class ControllerConfig(_Strict):
         return np.broadcast_to(np.asarray(gain, dtype=float), (3,)).copy()
 
 
-class HoldTrajectory(_Strict):
+class HoldTrajectory(FileModel):
     kind: Literal["hold"] = "hold"
     start: float = 0.0
 
 
-class LineTrajectory(_Strict):
+class LineTrajectory(FileModel):
     """From the task's start point to `start_point + displacement` over `duration` s."""
 
     kind: Literal["line"] = "line"
@@ -141,7 +107,7 @@ class LineTrajectory(_Strict):
     duration: float = Field(gt=0.0)
 
 
-class CircleTrajectory(_Strict):
+class CircleTrajectory(FileModel):
     """The paper's circle on the surface plane: x0 + r sin(2πt/T) e1 + r cos(2πt/T) e2, where
     e1 and e2 span the plane (e1 = `axis_1`, e2 = n × e1)."""
 
@@ -153,7 +119,7 @@ class CircleTrajectory(_Strict):
     axis_1: Vec3 = (1.0, 0.0, 0.0)
 
 
-class SinusoidTrajectory(_Strict):
+class SinusoidTrajectory(FileModel):
     """offset + amplitude (1 − cos(ω (t − start))) along `direction` (paper eq. 54)."""
 
     kind: Literal["sinusoid"] = "sinusoid"
@@ -169,49 +135,28 @@ Primitive = Annotated[
 ]
 
 
-class ConstantForce(_Strict):
-    kind: Literal["constant"] = "constant"
-    start: float = 0.0
-    value: float
-
-
-class ExponentialForce(_Strict):
-    """initial + rise (1 − exp(−rate (t − start))) (the paper's profiles)."""
-
-    kind: Literal["exponential"] = "exponential"
-    start: float = 0.0
-    initial: float
-    rise: float
-    rate: float = Field(gt=0.0)
-
-
-class RampForce(_Strict):
-    """initial + slope (t − start) (the paper's insertion profile)."""
-
-    kind: Literal["ramp"] = "ramp"
-    start: float = 0.0
-    initial: float
-    slope: float
-
-
-ForceProfile = Annotated[ConstantForce | ExponentialForce | RampForce, Field(discriminator="kind")]
-
-
-class ApproachConfig(_Strict):
+class ApproachConfig(FileModel):
     clearance: float = Field(default=0.02, gt=0.0, le=0.5)  # m above the start point
     transfer_speed: float = Field(default=0.05, gt=0.0, le=0.5)  # m/s to the pre-contact point
     approach_speed: float = Field(default=0.005, gt=0.0, le=0.05)  # m/s along −n
     contact_force: float = Field(default=0.5, gt=0.0)  # N along n that means "in contact"
+    # Contact is believed only when the force stays above contact_force this many robot
+    # cycles in a row and the TCP is this near the nominal surface (else: fault).
+    contact_cycles: int = Field(default=2, ge=1, le=25)
+    contact_tolerance: float = Field(default=0.01, gt=0.0, le=0.1)  # m
     settle_time: float = Field(default=0.5, ge=0.0)  # s at F_d(0) before the task clock runs
     max_travel: float = Field(default=0.06, gt=0.0)  # m of descent without contact ⇒ fault
 
 
-class RetractConfig(_Strict):
+class RetractConfig(FileModel):
     distance: float = Field(default=0.03, gt=0.0)
     speed: float = Field(default=0.02, gt=0.0)
 
 
-class TaskConfig(_Strict):
+class TaskConfig(FileModel):
+    """One arm on a surface (experiment 1): a path on the plane and a normal force."""
+
+    kind: Literal["surface"] = "surface"
     name: str = "task"
     duration: float = Field(gt=0.0)
     trajectory: list[Primitive] = Field(min_length=1)
@@ -229,8 +174,15 @@ class TaskConfig(_Strict):
         return stages
 
 
-class SafetyConfig(_Strict):
+class SafetyConfig(FileModel):
     max_force: float = Field(default=40.0, gt=0.0)  # N along the normal ⇒ retract + fault
+    # Setpoints (task profiles, set-force) stay this far below max_force.
+    setpoint_margin: float = Field(default=5.0, ge=0.0)  # N
+    max_force_noise: float = Field(default=0.5, gt=0.0)  # N std at rest before the descent
+    # Two arms holding an object: the grasp force is kept between a slip limit (from friction
+    # and the object's weight: m g / (2 μ) and a margin) and a crush limit; outside ⇒ fault.
+    min_grasp_force: float = Field(default=0.0, ge=0.0)  # N
+    max_grasp_force: float = Field(default=60.0, gt=0.0)  # N
     max_correction: float = Field(default=0.005, gt=0.0)  # m, |x_f| (anti-windup bound)
     max_reference_step: float = Field(default=0.002, gt=0.0)  # m per outer step
     max_reference_speed: float = Field(default=0.1, gt=0.0)  # m/s
@@ -241,47 +193,128 @@ class SafetyConfig(_Strict):
     max_ik_failures: int = Field(default=5, ge=1)  # consecutive, then fault
 
 
-class ExperimentConfig(BaseModel):
-    model_config = ConfigDict(extra="ignore", frozen=True)
+def _task_kind(value: Any) -> str:
+    kind = value.get("kind", "surface") if isinstance(value, dict) else getattr(value, "kind", "")
+    return kind if kind in ("surface", "cooperative") else "surface"
+
+
+AnyTask = Annotated[
+    Annotated[TaskConfig, Tag("surface")] | Annotated[CooperativeTaskConfig, Tag("cooperative")],
+    Discriminator(_task_kind),
+]
+
+
+class ExperimentConfig(FileModel):
     experiment: str
     cell: CellConfig
     controller: ControllerConfig = ControllerConfig()
-    task: TaskConfig
+    task: Annotated[
+        Annotated[TaskConfig, Tag("surface")]
+        | Annotated[CooperativeTaskConfig, Tag("cooperative")],
+        Discriminator(_task_kind),
+    ]
     safety: SafetyConfig = SafetyConfig()
     source: Path = Path(".")
     text: str = ""
 
     @model_validator(mode="after")
-    def _needs_surface(self) -> ExperimentConfig:
-        if self.cell.surface is None:
-            raise ValueError("cell.surface is required: the task is defined on a surface")
+    def _force_sources_name_arms(self) -> ExperimentConfig:
+        names = {arm.name for arm in self.cell.arms}
+        unknown = sorted(set(self.controller.force_sources) - names)
+        if unknown:
+            raise ValueError(f"controller.force_sources: {unknown} are not arms of the cell")
         return self
+
+    @model_validator(mode="after")
+    def _task_fits_the_cell(self) -> ExperimentConfig:
+        if isinstance(self.task, TaskConfig):
+            if self.cell.surface is None:
+                raise ValueError("cell.surface is required: the task is defined on a surface")
+            check_task(self.task, self.safety)
+        else:
+            check_cooperative_task(self.task, self.cell, self.safety)
+        return self
+
+    @property
+    def surface_task(self) -> TaskConfig:
+        """The task, which the caller knows to be a surface task."""
+        if not isinstance(self.task, TaskConfig):
+            raise TypeError(f"{self.experiment} is not a surface task")
+        return self.task
+
+    @property
+    def force_setpoint_range(self) -> tuple[float, float]:
+        """(exclusive low, inclusive high) N: above the contact threshold (a force that
+        pushes), and the force limit less its margin."""
+        if isinstance(self.task, TaskConfig):
+            return setpoint_range(self.task, self.safety)
+        return self.task.grasp.contact_force, self.safety.max_force - self.safety.setpoint_margin
 
     @property
     def urdf_path(self) -> Path:
         return (self.source.parent / self.cell.urdf).resolve()
 
 
+def setpoint_range(task: TaskConfig, safety: SafetyConfig) -> tuple[float, float]:
+    return task.approach.contact_force, safety.max_force - safety.setpoint_margin
+
+
+def check_task(task: TaskConfig, safety: SafetyConfig) -> None:
+    """A task the arm can do safely: its force profile pushes (above the contact threshold)
+    and stays under the limit with its margin over the whole task, sampled every 10 ms."""
+    from forceplan.service.core.tasks import ForceSchedule  # (tasks imports this module)
+
+    low, high = setpoint_range(task, safety)
+    if high <= low:
+        raise ValueError(
+            f"safety.max_force {safety.max_force:g} N less setpoint_margin "
+            f"{safety.setpoint_margin:g} N leaves no setpoint above the contact threshold"
+        )
+    schedule = ForceSchedule(task.force)
+    times = np.linspace(0.0, task.duration, max(2, int(task.duration * 100) + 1))
+    forces = np.array([schedule(float(t))[0] for t in times])
+    for t, force in (
+        (times[forces.argmin()], forces.min()),
+        (times[forces.argmax()], forces.max()),
+    ):
+        if not low < force <= high:
+            raise ValueError(
+                f"task.force: F_d({t:.2f} s) = {force:.2f} N is outside ({low:g}, {high:g}] N: "
+                "a setpoint must push harder than approach.contact_force and stay "
+                "setpoint_margin below safety.max_force"
+            )
+
+
+def check_cooperative_task(
+    task: CooperativeTaskConfig, cell: CellConfig, safety: SafetyConfig
+) -> None:
+    """Both arms in the cell, an object to hold, grasp forces inside the safe range."""
+    from forceplan.service.core.tasks import ForceSchedule  # (tasks imports this module)
+
+    names = [arm.name for arm in cell.arms]
+    if any(arm not in names for arm in task.arms) or task.arms[0] == task.arms[1]:
+        raise ValueError(f"task.arms {list(task.arms)} must be two of the cell's arms {names}")
+    if cell.object is None:
+        raise ValueError("cell.object is required: a cooperative task holds an object")
+    high = safety.max_force - safety.setpoint_margin
+    schedule = ForceSchedule(
+        [stage.grasp_force.model_copy(update={"start": stage.start}) for stage in task.stages]
+    )
+    times = np.linspace(0.0, task.duration, max(2, int(task.duration * 100) + 1))
+    forces = np.array([schedule(float(t))[0] for t in times])
+    if forces.max() > high or forces.min() < 0.0:
+        raise ValueError(
+            f"task.stages: the grasp force spans {forces.min():.2f}..{forces.max():.2f} N; it "
+            f"must stay in [0, {high:g}] N (safety.max_force less setpoint_margin)"
+        )
+
+
 def parse_experiment(text: str, source: Path = Path("<text>")) -> ExperimentConfig:
     """Validate an experiment file's text. Raises ConfigError naming the bad field."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    data = parse_toml(text, source)
     data.pop("sim", None)
-    try:
-        return ExperimentConfig.model_validate({**data, "source": source, "text": text})
-    except ValidationError as exc:
-        problems = "; ".join(
-            f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}" for err in exc.errors()
-        )
-        raise ConfigError(f"{source}: {problems}") from exc
+    return validate(ExperimentConfig, {**data, "source": source, "text": text}, source)
 
 
 def load_experiment(path: Path | str) -> ExperimentConfig:
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
-    return parse_experiment(text, path.resolve())
+    return parse_experiment(read_text(path), Path(path).resolve())

@@ -18,8 +18,10 @@ import os
 import sys
 from pathlib import Path
 
+from forceplan.adapters.cellfile import ConfigError
 from forceplan.sim_robot.cell import Cell
-from forceplan.sim_robot.config import ConfigError, load_config
+from forceplan.sim_robot.config import load_config
+from forceplan.sim_robot.netft_server import NetFtServer
 from forceplan.sim_robot.reply_stats import ReplyStats
 from forceplan.sim_robot.runner import Stopper, run
 from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
@@ -61,8 +63,14 @@ def main(argv: list[str] | None = None) -> int:
         sensors = [Endpoint(cfg.sim.sensor_host, a.egm_port) for a in cfg.cell.arms]
     cell = Cell(cfg, str(urdf), seed=args.seed)
     try:
+        boxes = NetFtServer(cell, seed=args.seed)  # the arms' Net F/T boxes, if any enabled
+    except (ConfigError, OSError) as exc:
+        print(f"sim_robot: {exc}", file=sys.stderr)
+        return 2
+    try:
         transport = open_transport(args.transport, cfg, sensors)
     except (TransportError, OSError) as exc:
+        boxes.close()
         print(f"sim_robot: {exc}", file=sys.stderr)
         return 2
     stopper = Stopper()
@@ -75,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
             f" cycle {cfg.sim.cycle_ms} ms,"
             f" physics {cfg.sim.physics_hz} Hz, {mode}, seed {seed}, transport {args.transport}"
         )
-        for line in transport.describe():
+        for line in [*transport.describe(), *boxes.describe()]:
             print(f"sim_robot: {line}")
         print("READY", flush=True)
         stats = run(
@@ -85,11 +93,13 @@ def main(argv: list[str] | None = None) -> int:
             duration_s=args.duration,
             stopper=stopper,
             replies=replies,
+            on_cycle=boxes.after_cycle if boxes.boxes else None,
         )
     finally:
         stopper.close()
-        drops = dict(transport.drops)
+        drops = dict(transport.drops + boxes.drops)
         transport.close()
+        boxes.close()
     summary = replies.summary()
     if args.stats is not None:
         _write_json(args.stats, summary)

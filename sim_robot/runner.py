@@ -20,6 +20,7 @@ import select
 import signal
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import FrameType
 
@@ -86,7 +87,10 @@ def run(
     duration_s: float | None,
     stopper: Stopper | None = None,
     replies: ReplyStats | None = None,
+    on_cycle: Callable[[], None] | None = None,
 ) -> RunStats:
+    """`on_cycle` (hook, issue 13: the Net F/T boxes) runs after each cycle's physics and
+    before its feedback is sent."""
     stats = RunStats()
     io = _Io(cell, transport, stopper, replies)
     cycle = cell.cycle_s
@@ -122,6 +126,8 @@ def run(
                 cell.accept(i, cmd)
         for i in cell.step_cycle():
             transport.restart(i)
+        if on_cycle is not None:
+            on_cycle()
         io.send_all(utilization)
         busy = time.monotonic() - busy0
         stats.busy_s += busy

@@ -14,50 +14,31 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Mapping, Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import zenoh
 
 from forceplan.adapters.zenoh.commands import CommandServer
 from forceplan.adapters.zenoh.liveliness import Presence
-from forceplan.adapters.zenoh.schemas import LoadTask, SetForce, error_reply, ok_reply
+from forceplan.adapters.zenoh.schemas import COMMANDS_BY_NAME, error_reply, ok_reply
 from forceplan.adapters.zenoh.state import StatePublisher
+from forceplan.service.core.cycle import StepRecord
 from forceplan.service.remote.control_api import CommandRejected, ControlApi
 
 
 def dispatch(api: ControlApi, name: str, request: object) -> bytes:
     """Run one validated command on `api` (loop thread) and encode the reply."""
+    command = COMMANDS_BY_NAME.get(name)
+    if command is None or not isinstance(request, command.request):
+        return error_reply(f"command {name!r} has no handler", "internal")
     try:
-        if name == "status":
-            return ok_reply(status=api.status())
-        if name == "set_force" and isinstance(request, SetForce):
-            api.set_force(request.newtons)
-        elif name == "load_task" and isinstance(request, LoadTask):
-            api.load_task(request.toml)
-        elif name in _PLAIN:
-            getattr(api, _PLAIN[name])()
-        else:
-            return error_reply(f"command {name!r} has no handler", "internal")
+        result = getattr(api, command.method)(**request.model_dump())
     except CommandRejected as exc:
         return error_reply(f"{name} rejected: {exc.reason}", "rejected")
-    return ok_reply()
+    return ok_reply(status=result) if name == "status" else ok_reply()
 
 
-class StepLike(Protocol):
-    """The fields of `service.cycle.StepOutput` a snapshot is made of."""
-
-    t: float
-    state: Any
-    outer: bool
-    x: Any
-    x_d: Any
-    f: Any
-    f_d: Any
-    e_f: Any
-    x_f: Any
-
-
-def snapshot_from_step(out: StepLike) -> dict[str, Any]:
+def snapshot_from_step(out: StepRecord) -> dict[str, Any]:
     """The documented `StateSnapshot` of one control step (numpy left to the encoder)."""
     return {
         "t": float(out.t),
@@ -70,15 +51,6 @@ def snapshot_from_step(out: StepLike) -> dict[str, Any]:
         "position_error": out.x_d[:3] - out.x[:3],
         "x_f": out.x_f,
     }
-
-
-_PLAIN = {
-    "start": "start_task",
-    "stop": "stop",
-    "pause": "pause",
-    "resume": "resume",
-    "tare": "tare",
-}
 
 
 class RemoteControl:
@@ -103,8 +75,8 @@ class RemoteControl:
     def publish(self, arm: str, snapshot: Mapping[str, Any]) -> bool:
         return self.publishers[arm].publish(snapshot)
 
-    def on_step(self, arm: str, out: StepLike, _controller: object = None) -> None:
-        """A daemon step listener (`(arm, StepOutput, ArmController)`): publish that step."""
+    def on_step(self, arm: str, out: StepRecord) -> None:
+        """A daemon step listener (`(arm, StepRecord)`): publish that step."""
         publisher = self.publishers.get(arm)
         if publisher is not None:
             publisher.publish_lazy(lambda: snapshot_from_step(out))
