@@ -223,6 +223,83 @@ def opw_parameters_for(model: pin.Model, tool_id: int) -> opw.OpwParameters | No
     return None
 
 
+@dataclass(frozen=True)
+class _Iteration:
+    converged: bool
+    q: FloatArray  # the last iterate (data holds its kinematics)
+    iterations: int
+    position_error: float  # of the last iterate
+    rotation_error: float
+    best_q: FloatArray  # the iterate with the smallest error
+    best_pos: float
+    best_rot: float
+
+
+def _levenberg_marquardt(
+    model: pin.Model,
+    data: pin.Data,
+    fid: int,
+    target: pin.SE3,
+    q: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    position_tol: float,
+    rotation_tol: float,
+    max_iterations: int,
+    max_step: float,
+) -> _Iteration:
+    """Levenberg-Marquardt on the SE(3) log error of frame ``fid``, from ``q``; the step is
+    bounded by ``max_step`` and the joints clamped to the limits after every step."""
+    best_q, best_cost = q, math.inf
+    best_pos = best_rot = pos_err = rot_err = math.inf
+    stall = 0
+    iterations = 0
+    eye6 = np.eye(6)
+    for iterations in range(max_iterations + 1):
+        pin.computeJointJacobians(model, data, q)
+        i_m_d = pin.updateFramePlacement(model, data, fid).actInv(target)
+        err = _as_float_array(pin.log6(i_m_d).vector)
+        dp = _as_float_array(i_m_d.translation)
+        pos_err = math.sqrt(float(dp @ dp))
+        rot_sq = float(err[3:] @ err[3:])
+        rot_err = math.sqrt(rot_sq)
+        cost = float(err[:3] @ err[:3]) + rot_sq
+        if cost < best_cost * (1.0 - 1e-6):
+            best_q, best_cost, best_pos, best_rot = q, cost, pos_err, rot_err
+            stall = 0
+        else:
+            stall += 1
+        if pos_err < position_tol and rot_err < rotation_tol:
+            return _Iteration(True, q, iterations, pos_err, rot_err, best_q, best_pos, best_rot)
+        if stall >= _STALL_ITERATIONS or iterations == max_iterations:
+            break
+        jac = _as_float_array(pin.getFrameJacobian(model, data, fid, pin.LOCAL))
+        # d log(M(q)^-1 T) / dq = -Jlog6(T^-1 M) J_local
+        a = -_as_float_array(pin.Jlog6(i_m_d.inverse())) @ jac
+        lam = cost + _LAMBDA_MIN  # Sugihara's LM damping: ||e||^2 + floor
+        dq = -np.linalg.solve(a.T @ a + lam * eye6, a.T @ err)
+        step = float(np.abs(dq).max())
+        if step > max_step:
+            dq *= max_step / step
+        q = np.minimum(np.maximum(q + dq, lower), upper)
+    return _Iteration(False, q, iterations, pos_err, rot_err, best_q, best_pos, best_rot)
+
+
+def _model_in_world(model: pin.Model, tool_id: int, base: pin.SE3, tcp: pin.SE3) -> int:
+    """Put the base into the model (joint 1 and the frames fixed to the universe move with it,
+    so every placement pinocchio computes is in the world frame) and add the TCP frame; its id.
+    """
+    model.jointPlacements[1] = base * model.jointPlacements[1]
+    for frame in model.frames:
+        if frame.parentJoint == 0 and frame.name != "universe":
+            frame.placement = base * frame.placement
+    tool0 = model.frames[tool_id]
+    frame = pin.Frame(
+        _TCP_FRAME, tool0.parentJoint, tool_id, tool0.placement * tcp, pin.FrameType.OP_FRAME
+    )
+    return int(model.addFrame(frame))
+
+
 class ArmKinematics:
     """Kinematics of one arm in the cell: FK, TCP Jacobian, manipulability and IK.
 
@@ -263,25 +340,8 @@ class ArmKinematics:
 
         self.base: pin.SE3 = pin.SE3(base) if base is not None else pin.SE3.Identity()
         self.tcp: pin.SE3 = pin.SE3(tcp) if tcp is not None else pin.SE3.Identity()
-        # Put the base into the model: joint 1 and the frames fixed to the universe move with
-        # it, so every placement pinocchio computes is in the world frame.
-        model.jointPlacements[1] = self.base * model.jointPlacements[1]
-        for frame in model.frames:
-            if frame.parentJoint == 0 and frame.name != "universe":
-                frame.placement = self.base * frame.placement
-        tool0 = model.frames[tool_id]
         self._tool_id = tool_id
-        self._tcp_id = int(
-            model.addFrame(
-                pin.Frame(
-                    _TCP_FRAME,
-                    tool0.parentJoint,
-                    tool_id,
-                    tool0.placement * self.tcp,
-                    pin.FrameType.OP_FRAME,
-                )
-            )
-        )
+        self._tcp_id = _model_in_world(model, tool_id, self.base, self.tcp)
         self._model = model
         self._data = model.createData()
 
@@ -299,7 +359,6 @@ class ArmKinematics:
             _as_float_array(self.tcp.actInv(geo.wrist_in_tool0)) if geo is not None else None
         )
         self._row_scale = np.array([1.0 / self.length_scale] * 3 + [1.0] * 3)
-        self._eye6 = np.eye(6)
         self._base_inv = self.base.inverse()
         self._tcp_inv = self.tcp.inverse()
         # wrist centre (on the flange axis, c4 behind the flange) to the TCP, for the bound
@@ -393,6 +452,20 @@ class ArmKinematics:
         near = math.hypot(rho - geo.shoulder_offset, dz)
         far = math.hypot(rho + geo.shoulder_offset, dz)
         return near, far
+
+    def _unreachable(self, target: pin.SE3) -> bool:
+        """The target's wrist centre is outside the shell the arm reaches (checked before
+        iterating); False when the arm geometry is unknown."""
+        reach = self._wrist_reach(target)
+        geo = self._geometry
+        if reach is None or geo is None:
+            return False
+        near, far = reach
+        slack = 1e-9
+        return (
+            near > geo.upper_arm + geo.forearm + slack
+            or far < abs(geo.upper_arm - geo.forearm) - slack
+        )
 
     def _elbow_angle(self, target: pin.SE3) -> float | None:
         """Angle (rad) of the elbow away from fully stretched needed to put the target's wrist
@@ -514,65 +587,25 @@ class ArmKinematics:
         finite seed within the limits and a valid target (``ik`` checks both)."""
         model, data, fid = self._model, self._data, self._tcp_id
         q = np.clip(_as_float_array(seed), self.lower, self.upper)
-        reach = self._wrist_reach(target)
-        if reach is not None and self._geometry is not None:
-            geo = self._geometry
-            near, far = reach
-            slack = 1e-9
-            if (
-                near > geo.upper_arm + geo.forearm + slack
-                or far < abs(geo.upper_arm - geo.forearm) - slack
-            ):
-                pos_err, rot_err = self._pose_error(q, target)
-                return IkResult(False, q, pos_err, rot_err, 0, "unreachable")
-
-        best_q = q
-        best_cost = math.inf
-        best_pos = best_rot = math.inf
-        stall = 0
-        converged = False
-        iterations = 0
-        eye6 = self._eye6
-        for iterations in range(max_iterations + 1):
-            pin.computeJointJacobians(model, data, q)
-            current = pin.updateFramePlacement(model, data, fid)
-            i_m_d = current.actInv(target)
-            err = _as_float_array(pin.log6(i_m_d).vector)
-            dp = _as_float_array(i_m_d.translation)
-            pos_err = math.sqrt(float(dp @ dp))
-            rot_sq = float(err[3:] @ err[3:])
-            rot_err = math.sqrt(rot_sq)
-            cost = float(err[:3] @ err[:3]) + rot_sq
-            if cost < best_cost * (1.0 - 1e-6):
-                best_q, best_cost, best_pos, best_rot = q, cost, pos_err, rot_err
-                stall = 0
-            else:
-                stall += 1
-            if pos_err < position_tol and rot_err < rotation_tol:
-                converged = True
-                break
-            if stall >= _STALL_ITERATIONS or iterations == max_iterations:
-                break
-            jac = _as_float_array(pin.getFrameJacobian(model, data, fid, pin.LOCAL))
-            # d log(M(q)^-1 T) / dq = -Jlog6(T^-1 M) J_local
-            a = -_as_float_array(pin.Jlog6(i_m_d.inverse())) @ jac
-            lam = cost + _LAMBDA_MIN  # Sugihara's LM damping: ||e||^2 + floor
-            dq = -np.linalg.solve(a.T @ a + lam * eye6, a.T @ err)
-            step = float(np.abs(dq).max())
-            if step > max_step:
-                dq *= max_step / step
-            q = np.minimum(np.maximum(q + dq, self.lower), self.upper)
-
-        if converged:
+        if self._unreachable(target):
+            pos_err, rot_err = self._pose_error(q, target)
+            return IkResult(False, q, pos_err, rot_err, 0, "unreachable")
+        lm = _levenberg_marquardt(
+            model, data, fid, target, q, self.lower, self.upper,
+            position_tol, rotation_tol, max_iterations, max_step,
+        )  # fmt: skip
+        iterations = lm.iterations
+        if lm.converged:
             # data holds the kinematics at q (the converged iterate)
             jac_w = _as_float_array(pin.getFrameJacobian(model, data, fid, pin.LOCAL))
             sigma_min = float(self._singular_values(jac_w)[-1])
             elbow = self._elbow_angle(target)
-            q_out = _as_float_array(q).copy()
+            q_out = _as_float_array(lm.q).copy()
+            pos_err, rot_err = lm.position_error, lm.rotation_error
             if sigma_min < self.singular_sigma_min or self._elbow_singular(elbow):
                 return IkResult(False, q_out, pos_err, rot_err, iterations, "singular")
             return IkResult(True, q_out, pos_err, rot_err, iterations, "converged")
-        return self._not_converged(target, best_q, best_pos, best_rot, iterations)
+        return self._not_converged(target, lm.best_q, lm.best_pos, lm.best_rot, iterations)
 
     def _not_converged(
         self, target: pin.SE3, best_q: FloatArray, pos: float, rot: float, iterations: int
