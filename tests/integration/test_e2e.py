@@ -57,15 +57,15 @@ def egm_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, 
     return out, _demo(out)
 
 
-# exp1 as measured in lockstep, seed 1 (the demo's), after the core's reshape: e RMSE
-# 0.1061 mm, L∞ 0.1501 mm; e_fz RMSE 0.0842 N, L∞ 0.626 N — about 8× below the paper's row
-# (0.904 mm / 1.2708 mm, 0.5855 N / 1.8679 N), so the paper's row could not catch a regression.
-# The bounds are twice what we measure: the sim's world may soon get realistic errors (another
-# engineer's work) that raise them somewhat; more than 2× is a regression to look at.
-E_RMSE_MAX_MM = 0.22
-E_LINF_MAX_MM = 0.30
-E_FZ_RMSE_MAX_N = 0.17
-E_FZ_LINF_MAX_N = 1.25
+# exp1 as measured in lockstep, seed 1 (the demo's), in the shipped (realistic) world: the true
+# plane 0.57 mm nearer the robot and tilted 1.4 mrad, its chain 1.5× stiffer than nominal, and
+# a 16 ms EGM dead time (configs/exp1_rigid_circle.toml [sim.truth]): e RMSE 0.598 mm, L∞
+# 0.664 mm; e_fz RMSE 0.418 N, L∞ 1.70 N (the ideal world gave 0.106 mm and 0.084 N). The
+# bounds are twice what we measure; more than 2× is a regression to look at.
+E_RMSE_MAX_MM = 1.2
+E_LINF_MAX_MM = 1.35
+E_FZ_RMSE_MAX_N = 0.85
+E_FZ_LINF_MAX_N = 3.5
 # A lower bound from the contact alone: e = ‖x − x_0‖ with x_0 on the undeformed plane, and
 # the probe sinks F/k into the k = 1e5 N/m contact. With F ≈ F_d(τ) = 1 + 9 (1 − e^(−τ/10 s))
 # N over the 60 s circle, RMS(F_d)/k = 0.0876 mm (mean 0.0850 mm), so e RMSE ≥ ≈ 0.088 mm
