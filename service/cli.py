@@ -1,4 +1,7 @@
-"""`forceplan` command line: run, sim, demo, report (and client/router when zenoh is there)."""
+"""forceplan: force control for closed industrial robot controllers (daemon, sim, tools).
+
+A mistake in a file or a flag is one line on stderr with exit code 2 (--debug: the traceback).
+"""
 
 from __future__ import annotations
 
@@ -6,26 +9,40 @@ import argparse
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from forceplan.service.config import ConfigError, load_experiment
+from forceplan import __version__
+from forceplan.service import flags
+from forceplan.service.errors import OneLineParser, guard
+
+if TYPE_CHECKING:
+    Subparsers = argparse._SubParsersAction[OneLineParser]
 
 
 def _run(args: argparse.Namespace) -> int:
+    from forceplan.service import preflight
+    from forceplan.service.rundir import claim_run_dir
     from forceplan.service.runtime.daemon import DaemonOptions, run_daemon
 
-    config = load_experiment(args.config)
-    options = DaemonOptions(
-        out_dir=Path(args.out) if args.out else _default_run_dir(config.experiment),
-        transport=args.transport,
-        port=args.port,
-        exit_when_done=args.exit_when_done,
-        progress_json=args.progress_json,
-        outer_rate_hz=args.rate,
-        zenoh_connect=tuple(args.zenoh_connect),
-        zenoh_config=Path(args.zenoh_config) if args.zenoh_config else None,
-        state_decimation=args.decimation,
-    )
-    return run_daemon(config, options)
+    config = preflight.check_daemon_part(args.config, transport=args.transport)
+    preflight.check_ports_free(config, args.transport, args.port)
+    preflight.check_router(tuple(args.zenoh_connect), args.zenoh_config)
+    out_dir = args.out or _default_run_dir(config.experiment)
+    with claim_run_dir(out_dir, purpose="run") as run_dir:
+        options = DaemonOptions(
+            out_dir=out_dir,
+            transport=args.transport,
+            port=args.port,
+            exit_when_done=args.exit_when_done,
+            progress_json=args.progress_json,
+            outer_rate_hz=args.rate,
+            zenoh_connect=tuple(args.zenoh_connect),
+            zenoh_config=args.zenoh_config,
+            state_decimation=args.decimation,
+        )
+        code = run_daemon(config, options)
+        run_dir.keep_if_started()
+        return code
 
 
 def _default_run_dir(experiment: str) -> Path:
@@ -34,10 +51,10 @@ def _default_run_dir(experiment: str) -> Path:
     return Path("runs") / f"{datetime.now():%Y%m%d-%H%M%S}-{experiment}"
 
 
-def _sim(args: argparse.Namespace, rest: list[str]) -> int:
-    from forceplan.sim_robot.cli import main as sim_main
+def _sim(args: argparse.Namespace) -> int:
+    from forceplan.sim_robot.cli import run as run_sim
 
-    return int(sim_main(rest))
+    return run_sim(args)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -48,10 +65,11 @@ def _demo(args: argparse.Namespace) -> int:
             experiment=args.experiment,
             fast=args.fast,
             outer_rate_hz=args.rate,
-            out_dir=Path(args.out) if args.out else None,
+            out_dir=args.out,
             transport=args.transport,
             seed=args.seed,
-            config=Path(args.config) if args.config else None,
+            config=args.config,
+            debug=args.debug,
         )
     )
 
@@ -59,81 +77,209 @@ def _demo(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from forceplan.service.analysis.report import print_report, report
+    from forceplan.service.analysis.report import print_report, report, report_folder
 
-    result = report(Path(args.recording), Path(args.out) if args.out else None)
+    out = report_folder(args.recording, args.out, overwrite=args.overwrite)
+    result = report(args.recording, out)
     print_report(result, Console())
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="forceplan", description=__doc__)
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
-    sub = parser.add_subparsers(dest="command", required=True)
+def common_options() -> OneLineParser:
+    """-v and --debug, accepted before or after a subcommand."""
+    common = OneLineParser(add_help=False)
+    common.add_argument(
+        "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="debug logging"
+    )
+    common.add_argument(
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="show the traceback of an error, not only its one-line message",
+    )
+    return common
 
-    run = sub.add_parser("run", help="run the controller daemon")
-    run.add_argument("config", help="experiment file (TOML)")
-    run.add_argument("--out", help="folder for the recording (default runs/<time>-<experiment>)")
-    run.add_argument("--transport", help="robot link: egm (default from config) or zenoh")
-    run.add_argument("--port", type=int, help="override the first arm's EGM port")
-    run.add_argument("--rate", type=float, help="outer-loop rate, Hz (divides 250)")
-    run.add_argument("--exit-when-done", action="store_true", help="exit when the task ends")
-    run.add_argument("--progress-json", action="store_true", help="print progress as JSON")
+
+def _add_run(sub: Subparsers, common: OneLineParser) -> None:
+    run = sub.add_parser(
+        "run",
+        parents=[common],
+        help="run the controller daemon (the EGM sensor side) for an experiment file",
+        description="Run the controller daemon: it waits for the robot, runs the file's task "
+        "and records every robot cycle into OUT/run.mcap.",
+    )
+    run.add_argument(
+        "config", type=flags.existing_file, help="experiment file (TOML; [cell], [task], ...)"
+    )
+    run.add_argument(
+        "--out",
+        type=flags.folder,
+        metavar="DIR",
+        help="folder for run.mcap and the logs, refused if another run uses or filled it "
+        "(default runs/<time>-<experiment>)",
+    )
+    run.add_argument(
+        "--transport",
+        choices=flags.TRANSPORTS,
+        help="robot link (default: [controller].transport)",
+    )
+    run.add_argument(
+        "--port",
+        type=flags.udp_port,
+        metavar="P",
+        help="UDP port of the first arm's EGM link, arm i on P+i (default: [cell.arms].egm_port)",
+    )
+    run.add_argument(
+        "--rate",
+        type=flags.outer_rate,
+        metavar="HZ",
+        help="outer (force/motion) loop rate in Hz, dividing the robot's 250 Hz "
+        "(default: [controller].outer_rate_hz)",
+    )
+    run.add_argument(
+        "--exit-when-done", action="store_true", help="exit when the task has ended (done or fault)"
+    )
+    run.add_argument(
+        "--progress-json",
+        action="store_true",
+        help="print a JSON progress line on stdout every 0.5 s (the demo reads it)",
+    )
     run.add_argument(
         "--zenoh-connect",
         action="append",
         default=[],
+        type=flags.zenoh_endpoint,
         metavar="ENDPOINT",
-        help="serve commands and publish state through this zenoh router (tcp/HOST:PORT)",
+        help="serve commands and publish state through this zenoh router, e.g. "
+        "tcp/127.0.0.1:7447 (repeatable)",
     )
-    run.add_argument("--zenoh-config", help="zenoh json5 (credentials, TLS) for the daemon")
-    run.add_argument("--decimation", type=int, default=1, help="publish every Nth state")
+    run.add_argument(
+        "--zenoh-config",
+        type=flags.existing_file,
+        metavar="FILE",
+        help="zenoh json5 for the daemon's session (credentials, TLS)",
+    )
+    run.add_argument(
+        "--decimation",
+        type=flags.positive_int,
+        default=1,
+        metavar="N",
+        help="publish every Nth robot cycle's state over zenoh (1: all, 250 Hz)",
+    )
     run.set_defaults(handler=_run)
 
-    sim = sub.add_parser(
-        "sim", help="run the simulated robot (forceplan sim CONFIG --help for its options)"
-    )
-    sim.set_defaults(handler=None)
 
-    demo = sub.add_parser("demo", help="run an experiment: sim and daemon as two processes")
-    demo.add_argument("experiment", nargs="?", default="exp1", choices=["exp1"])
-    demo.add_argument("--fast", action="store_true", help="sim in lockstep (faster than real time)")
-    demo.add_argument("--rate", type=float, default=None, help="outer-loop rate, Hz")
-    demo.add_argument("--out", help="output folder (default runs/<timestamp>)")
-    demo.add_argument("--transport", default="egm", help="robot link: egm or zenoh")
-    demo.add_argument("--seed", type=int, default=1, help="sim noise seed")
-    demo.add_argument("--config", help="run this experiment file instead of the built-in one")
+def _add_demo(sub: Subparsers, common: OneLineParser) -> None:
+    demo = sub.add_parser(
+        "demo",
+        parents=[common],
+        help="run an experiment: the sim and the daemon as two processes, then the table",
+        description="Start the daemon and the simulated robot on loopback, follow the task, "
+        "then print the indexes beside the paper's Table 1.",
+    )
+    demo.add_argument(
+        "experiment",
+        nargs="?",
+        default="exp1",
+        choices=["exp1"],
+        help="the built-in experiment (exp1: the paper's circle on a rigid plane)",
+    )
+    demo.add_argument(
+        "--fast",
+        action="store_true",
+        help="sim in lockstep with the daemon (faster than real time)",
+    )
+    demo.add_argument(
+        "--rate",
+        type=flags.outer_rate,
+        metavar="HZ",
+        help="outer-loop rate in Hz, dividing 250 (default: the file's, 25)",
+    )
+    demo.add_argument(
+        "--out",
+        type=flags.folder,
+        metavar="DIR",
+        help="output folder, refused if another run uses or filled it (default runs/<time>)",
+    )
+    demo.add_argument(
+        "--transport",
+        choices=flags.TRANSPORTS,
+        default="egm",
+        help="robot link between the two processes (default egm)",
+    )
+    demo.add_argument(
+        "--seed", type=flags.seed, default=1, metavar="N", help="sim noise seed (default 1)"
+    )
+    demo.add_argument(
+        "--config",
+        type=flags.existing_file,
+        metavar="FILE",
+        help="run this experiment file instead of the built-in one",
+    )
     demo.set_defaults(handler=_demo)
 
-    report = sub.add_parser("report", help="recompute the table and plots from a recording")
-    report.add_argument("recording", help="RUN.mcap")
-    report.add_argument("--out", help="output folder (default: the recording's)")
+
+def _add_report(sub: Subparsers, common: OneLineParser) -> None:
+    report = sub.add_parser(
+        "report",
+        parents=[common],
+        help="recompute the table, metrics.json and plots from a recording",
+        description="Read a recording (also one cut short by a crash) and write metrics.json "
+        "and the plots.",
+    )
+    report.add_argument("recording", type=flags.existing_file, help="the run's run.mcap")
+    report.add_argument(
+        "--out",
+        type=flags.folder,
+        metavar="DIR",
+        help="output folder (default: a new report-N folder beside the recording)",
+    )
+    report.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a folder that already holds a report (without --out: the run's own)",
+    )
     report.set_defaults(handler=_report)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="forceplan", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"forceplan {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the traceback of an error, not only its one-line message",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    common = common_options()
+    _add_run(sub, common)
+    from forceplan.sim_robot.cli import add_arguments as add_sim_arguments
+
+    sim = sub.add_parser(
+        "sim",
+        parents=[common],
+        help="run the simulated robot (the EGM robot side) for an experiment file",
+        description="Serve the cell of an experiment file as a simulated closed ABB controller.",
+    )
+    add_sim_arguments(sim)
+    sim.set_defaults(handler=_sim)
+    _add_demo(sub, common)
+    _add_report(sub, common)
     try:
         from forceplan.service.remote.cli_zenoh import add_subcommands
     except ImportError:
         pass
     else:
-        add_subcommands(sub)
+        add_subcommands(sub, parents=[common])
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    parser = build_parser()
-    # `sim` hands everything after it to the sim's own parser.
-    if "sim" in argv and argv[: argv.index("sim")] in ([], ["-v"], ["--verbose"]):
-        index = argv.index("sim")
-        _setup_logging("-v" in argv[:index] or "--verbose" in argv[:index])
-        return _sim(argparse.Namespace(), argv[index + 1 :])
-    args = parser.parse_args(argv)
-    _setup_logging(args.verbose)
-    try:
-        return int(args.handler(args))
-    except ConfigError as exc:
-        print(f"forceplan: {exc}", file=sys.stderr)
-        return 2
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    if args.command != "sim":  # the sim sets up its own logging (--log-level)
+        _setup_logging(args.verbose)
+    return guard(f"forceplan {args.command}", lambda: int(args.handler(args)), debug=args.debug)
 
 
 def _setup_logging(verbose: bool) -> None:

@@ -9,11 +9,13 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
+
+from forceplan.service.errors import UserError
 
 READY_TIMEOUT_S = 60.0
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -25,10 +27,25 @@ def free_udp_port() -> int:
         return int(sock.getsockname()[1])
 
 
+class ChildStartError(UserError):
+    """A child process did not start; the message carries the last line of its log."""
+
+
+def last_log_line(path: Path) -> str | None:
+    """The last non-empty line of a child's log: its one-line error when it failed."""
+    try:
+        lines = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    told = (line.strip() for line in reversed(lines))
+    return next((line for line in told if line not in ("", "READY")), None)
+
+
 def wait_ready(
     process: subprocess.Popen[str], name: str, sink: IO[str], timeout: float = READY_TIMEOUT_S
 ) -> None:
-    """Read the child's stdout into `sink` until it prints READY; raise if it never does."""
+    """Read the child's stdout into `sink` until it prints READY; raise ChildStartError if it never
+    does (with the last line of `sink`'s file, where its stderr goes too)."""
     assert process.stdout is not None
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -40,7 +57,11 @@ def wait_ready(
             sink.flush()
         elif process.poll() is not None:
             break
-    raise RuntimeError(f"{name} did not become ready (exit code {process.poll()})")
+    code = process.poll()
+    if code is None:
+        raise ChildStartError(f"{name} did not become ready within {timeout:g} s")
+    reason = last_log_line(Path(sink.name)) if isinstance(sink.name, str) else None
+    raise ChildStartError(f"{name} did not start (exit code {code}): {reason or 'no message'}")
 
 
 def drain_into(stream: IO[str] | None, sink: IO[str]) -> threading.Thread | None:
@@ -92,10 +113,14 @@ def running_cell(
     seed: int = 1,
     daemon_args: Sequence[str] = (),
     sim_args: Sequence[str] = (),
+    daemon_env: Mapping[str, str] | None = None,
+    pass_fds: Sequence[int] = (),
 ) -> Iterator[CellProcesses]:
     """Start the daemon (on a free loopback port) and then the sim pointed at it; both log into
-    `out_dir`, and both are stopped (SIGTERM, then SIGKILL) on the way out."""
+    `out_dir`, and both are stopped (SIGTERM, then SIGKILL) on the way out. `daemon_env` and
+    `pass_fds` go to the daemon only (the demo hands it its claim on `out_dir`)."""
     port = free_udp_port()
+    config, out_dir = config.resolve(), out_dir.resolve()  # the children run in REPO_ROOT
     python = sys.executable
     daemon_cmd = [python, "-m", "forceplan.service.cli", "run", str(config), "--out", str(out_dir)]
     daemon_cmd += ["--port", str(port), "--progress-json", "--transport", transport]
@@ -113,7 +138,9 @@ def running_cell(
         daemon: subprocess.Popen[str] | None = None
         sim: subprocess.Popen[str] | None = None
         try:
-            daemon = _spawn([*daemon_cmd, *daemon_args], daemon_log, env)
+            daemon = _spawn(
+                [*daemon_cmd, *daemon_args], daemon_log, {**env, **(daemon_env or {})}, pass_fds
+            )
             wait_ready(daemon, "the daemon", daemon_log)
             sim = _spawn([*sim_cmd, *sim_args], sim_log, env)
             wait_ready(sim, "the sim", sim_log)
@@ -124,7 +151,15 @@ def running_cell(
             stop_process(daemon)
 
 
-def _spawn(command: list[str], log: IO[str], env: dict[str, str]) -> subprocess.Popen[str]:
+def _spawn(
+    command: list[str], log: IO[str], env: dict[str, str], pass_fds: Sequence[int] = ()
+) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=log, text=True, env=env, cwd=REPO_ROOT
+        command,
+        stdout=subprocess.PIPE,
+        stderr=log,
+        text=True,
+        env=env,
+        cwd=REPO_ROOT,
+        pass_fds=tuple(pass_fds),
     )

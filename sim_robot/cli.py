@@ -1,9 +1,9 @@
-"""`python -m sim_robot CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]`.
+"""`forceplan sim CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]`.
 
 Serves the cell of an experiment file as a simulated closed ABB controller. Prints what it
 serves and where, then one line `READY` once its sockets are up; exits 0 on SIGINT/SIGTERM or
 after `--duration` simulated seconds. `--sensor` overrides the sensor address of the first arm;
-arm i then uses PORT + i.
+arm i then uses PORT + i. Also runnable alone: `python -m forceplan.sim_robot CONFIG`.
 """
 
 from __future__ import annotations
@@ -11,52 +11,87 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from pathlib import Path
 
-from forceplan.sim_robot.cell import Cell
-from forceplan.sim_robot.config import ConfigError, load_config
-from forceplan.sim_robot.runner import Stopper, run
-from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
+from forceplan import __version__
+from forceplan.service import flags
+from forceplan.service.errors import OneLineParser, UserError, guard
+
+PROG = "forceplan sim"
+TRANSPORTS = ("egm", "zenoh")  # sim_robot/transport.py's registry
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
-def _endpoint(text: str) -> Endpoint:
+def _endpoint(text: str) -> tuple[str, int]:
     host, sep, port = text.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return Endpoint(host, int(port))
+    return host, int(port)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="sim_robot", description=__doc__.split("\n")[0])
-    p.add_argument("config", help="experiment file (TOML) with [cell] and [sim]")
-    p.add_argument("--lockstep", action="store_true", help="advance after each reply")
-    p.add_argument("--seed", type=int, default=None, help="noise seed (default: [sim].seed)")
-    p.add_argument("--sensor", type=_endpoint, default=None, help="HOST:PORT of arm 1's sensor")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds, then exit")
-    p.add_argument("--transport", default="egm", help="robot-side transport (default: egm)")
-    p.add_argument("--log-level", default="WARNING")
-    return p
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The sim's options, shared by `forceplan sim` and `python -m forceplan.sim_robot`."""
+    p.add_argument(
+        "config", type=flags.existing_file, help="experiment file (TOML) with [cell] and [sim]"
+    )
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance one 4 ms cycle after each reply of the daemon (faster than real time)",
+    )
+    p.add_argument(
+        "--seed", type=flags.seed, metavar="N", help="sensor-noise seed (default: [sim].seed)"
+    )
+    p.add_argument(
+        "--sensor",
+        type=_endpoint,
+        metavar="HOST:PORT",
+        help="where arm 1's EGM sensor (the daemon) listens, arm i on PORT+i-1 "
+        "(default: [sim].sensor_host and [cell.arms].egm_port)",
+    )
+    p.add_argument(
+        "--duration",
+        type=flags.positive_float,
+        metavar="S",
+        help="exit after S simulated seconds (default: run until SIGINT/SIGTERM)",
+    )
+    p.add_argument(
+        "--transport",
+        choices=TRANSPORTS,
+        default="egm",
+        help="robot-side transport (default egm)",
+    )
+    p.add_argument(
+        "--log-level",
+        type=str.upper,
+        choices=LOG_LEVELS,
+        default="WARNING",
+        help="stderr log level (default WARNING: session changes and stops)",
+    )
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr)
-    try:
-        cfg, urdf = load_config(args.config)
-    except ConfigError as exc:
-        print(f"sim_robot: {exc}", file=sys.stderr)
-        return 2
+def run(args: argparse.Namespace) -> int:
+    """Serve the cell until stopped (`args` from `add_arguments`)."""
+    level = "DEBUG" if getattr(args, "verbose", False) else args.log_level
+    logging.basicConfig(level=level, stream=sys.stderr, force=True)
+    from forceplan.sim_robot.cell import Cell
+    from forceplan.sim_robot.config import load_config
+    from forceplan.sim_robot.runner import Stopper
+    from forceplan.sim_robot.runner import run as run_cell
+    from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
+
+    cfg, urdf = load_config(args.config)
+    _warn_if_daemon_part_broken(args.config)
     if args.sensor is not None:
-        sensors = [
-            Endpoint(args.sensor.host, args.sensor.port + i) for i in range(len(cfg.cell.arms))
-        ]
+        host, port = args.sensor
+        sensors = [Endpoint(host, port + i) for i in range(len(cfg.cell.arms))]
     else:
         sensors = [Endpoint(cfg.sim.sensor_host, a.egm_port) for a in cfg.cell.arms]
     cell = Cell(cfg, str(urdf), seed=args.seed)
     try:
         transport = open_transport(args.transport, cfg, sensors)
-    except (TransportError, OSError) as exc:
-        print(f"sim_robot: {exc}", file=sys.stderr)
-        return 2
+    except TransportError as exc:
+        raise UserError(str(exc)) from exc
     stopper = Stopper()
     try:
         mode = "lockstep" if args.lockstep else "real time"
@@ -69,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         for line in transport.describe():
             print(f"sim_robot: {line}")
         print("READY", flush=True)
-        stats = run(
+        stats = run_cell(
             cell, transport, lockstep=args.lockstep, duration_s=args.duration, stopper=stopper
         )
     finally:
@@ -85,3 +120,25 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     return 0
+
+
+def _warn_if_daemon_part_broken(path: Path) -> None:
+    """The sim only needs [cell] and [sim]; a broken daemon part is worth a warning, no more."""
+    from forceplan.service.config import ConfigError, load_experiment
+
+    try:
+        load_experiment(path)
+    except ConfigError as exc:
+        message = " ".join(str(exc).split())
+        print(f"{PROG}: warning: the daemon will refuse this file: {message}", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(prog=PROG, description=__doc__.split("\n")[0])
+    parser.add_argument("--version", action="version", version=f"forceplan {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error, not only its line"
+    )
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    return guard(PROG, lambda: run(args), debug=args.debug)

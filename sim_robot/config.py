@@ -193,18 +193,20 @@ def load_config(path: str | Path) -> tuple[SimFile, Path]:
         raw = tomllib.loads(p.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"{p}: {exc}") from exc
-    return parse_config(raw, p.parent)
+    try:
+        return parse_config(raw, p.parent)
+    except ConfigError as exc:  # name the file, as the service's messages do
+        raise ConfigError(f"{p}: {exc}") from exc.__cause__
 
 
 def parse_config(raw: dict[str, object], folder: Path) -> tuple[SimFile, Path]:
     try:
         cfg = SimFile.model_validate(raw)
     except ValidationError as exc:
-        lines = []
-        for err in exc.errors():
-            where = ".".join(str(x) for x in err["loc"])
-            lines.append(f"  {where}: {err['msg']}")
-        raise ConfigError("invalid config:\n" + "\n".join(lines)) from exc
+        problems = "; ".join(
+            f"{'.'.join(str(x) for x in err['loc'])}: {err['msg']}" for err in exc.errors()
+        )
+        raise ConfigError(problems) from exc
     urdf = (folder / cfg.cell.urdf).resolve()
     if not urdf.is_file():
         raise ConfigError(f"cell.urdf: no such file {urdf}")

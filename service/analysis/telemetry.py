@@ -6,8 +6,8 @@ use JSON encoding with a JSON schema, so the ``mcap`` CLI and Foxglove can read 
 Non-finite floats are written as ``null`` (JSON has no NaN) and read back as NaN.
 
 The recorder is not thread-safe: call it from the control loop only. ``close()`` writes the
-summary and index; a file from a process killed before ``close()`` lacks them (``mcap recover``
-can rebuild it) and loses at most the last, unfinished chunk.
+summary and index; a file from a process killed before ``close()`` lacks them and loses at
+most the last, unfinished chunk: ``read_recording`` streams it and keeps every record before.
 """
 
 from __future__ import annotations
@@ -398,40 +398,23 @@ class Recording:
     cycles: dict[str, CycleTable]
     events: list[Event]
     complete: bool  # the file had its summary (closed cleanly)
+    damage: str | None = None  # where and why reading stopped early (a crash cut the file)
 
 
 def _dict_get(row: Any, name: str) -> Any:
     return row.get(name)
 
 
+def build_table(arm: str, rows: Sequence[dict[str, Any]]) -> CycleTable:
+    """A table from decoded cycle messages (JSON maps) of one arm."""
+    return _build_table(arm, rows, _dict_get)
+
+
 def read_recording(path: Path) -> Recording:
-    """Read a forceplan MCAP file (messages in log-time order)."""
-    meta: dict[str, Any] = {}
-    rows: dict[str, list[dict[str, Any]]] = {}
-    events: list[Event] = []
-    with open(path, "rb") as stream:
-        reader = make_reader(stream)
-        complete = reader.get_summary() is not None
-        for _schema, channel, message in reader.iter_messages(log_time_order=True):
-            topic: str = channel.topic
-            if topic == META_TOPIC:
-                meta = json.loads(message.data)
-            elif topic == EVENTS_TOPIC:
-                d = json.loads(message.data)
-                t = d.get("t")
-                events.append(
-                    Event(
-                        t=math.nan if t is None else float(t),
-                        arm=str(d.get("arm", "")),
-                        kind=str(d.get("kind", "")),
-                        detail=str(d.get("detail", "")),
-                    )
-                )
-            elif topic.endswith("/cycle"):
-                d = json.loads(message.data)
-                rows.setdefault(str(d.get("arm", topic[1:-6])), []).append(d)
-    cycles = {arm: _build_table(arm, r, _dict_get) for arm, r in rows.items()}
-    return Recording(meta=meta, cycles=cycles, events=events, complete=complete)
+    """Read a forceplan MCAP file, also one cut short by a crash (`analysis/reading.py`)."""
+    from forceplan.service.analysis.reading import read_recording as read
+
+    return read(path)
 
 
 def iter_topics(path: Path) -> Iterable[str]:

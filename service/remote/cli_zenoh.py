@@ -1,7 +1,8 @@
 """`forceplan client ...` and `forceplan router`: subcommands registered by `service/cli.py`.
 
-    forceplan client [--cell C] [--arm A] [--connect E] [--config F] status|start|stop|pause|
-                     resume|tare|set-force N|load-task FILE|watch [--duration S --count-only]
+    forceplan client [--cell C] [--arm A] [--connect E] [--config F] [--timeout S] [--json]
+                     status|start|stop|pause|resume|tare|set-force N|load-task FILE|
+                     watch [--duration S] [--count-only]
     forceplan router [--listen tcp/127.0.0.1:7447] [--config deploy/zenoh-router.json5]
 
 Also runnable alone: `python -m forceplan.service.remote.cli_zenoh client status`.
@@ -12,42 +13,47 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
-from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
-import zenoh
-
-from forceplan.adapters.zenoh.config import SessionSettings, open_session
-from forceplan.service.remote.client import ControlClient, StateWatcher, StreamStats
+from forceplan.service import flags
+from forceplan.service.errors import OneLineParser, UserError, guard
+from forceplan.service.remote.client_view import format_reply, format_status, no_reply_hint
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-_SIMPLE = ("status", "start", "stop", "pause", "resume", "tare")
+_SIMPLE = {
+    "status": "print the daemon's state, task, counters and drops",
+    "start": "start the loaded task (from idle or done)",
+    "stop": "retract and stop the task; a fault is acknowledged",
+    "pause": "freeze the task time and hold the reference (the force law keeps running)",
+    "resume": "continue a paused task",
+    "tare": "zero the force sensor (refused in contact)",
+}
 
 
-def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    client = subparsers.add_parser("client", help="command or watch a daemon over zenoh")
-    client.add_argument("--cell", default="cell1")
-    client.add_argument("--arm", default="rob1")
-    client.add_argument("--connect", action="append", help=f"endpoint (default {DEFAULT_ENDPOINT})")
-    client.add_argument("--config", help="zenoh json5 client config (credentials, TLS)")
-    client.add_argument("--timeout", type=float, default=2.0, help="command reply timeout, s")
-    actions = client.add_subparsers(dest="action", required=True)
-    for name in _SIMPLE:
-        actions.add_parser(name)
-    force = actions.add_parser("set-force", help="override the desired normal force")
-    force.add_argument("newtons", type=float)
-    load = actions.add_parser("load-task", help="load an experiment file's task")
-    load.add_argument("file", type=Path)
-    watch = actions.add_parser("watch", help="live view of force, position error and state")
-    watch.add_argument("--duration", type=float, help="stop after S seconds")
-    watch.add_argument("--count-only", action="store_true", help="print a JSON count summary")
-    client.set_defaults(run=_run_client, handler=_run_client)
-
-    router = subparsers.add_parser("router", help="run a zenoh router until SIGINT/SIGTERM")
-    router.add_argument("--listen", action="append", help=f"endpoint (default {DEFAULT_ENDPOINT})")
+def add_subcommands(
+    subparsers: argparse._SubParsersAction[OneLineParser],
+    parents: Sequence[OneLineParser] = (),
+) -> None:
+    _add_client(subparsers, list(parents))
+    router = subparsers.add_parser(
+        "router",
+        parents=list(parents),
+        help="run a zenoh router for daemons and clients, until SIGINT/SIGTERM",
+        description="A zenoh router (zenohd's role) that daemons and clients connect to.",
+    )
     router.add_argument(
-        "--config", help="zenoh json5 router config (e.g. deploy/zenoh-router.json5)"
+        "--listen",
+        action="append",
+        type=flags.zenoh_endpoint,
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT})",
+    )
+    router.add_argument(
+        "--config",
+        type=flags.existing_file,
+        metavar="FILE",
+        help="zenoh json5 router config: credentials, TLS, access (deploy/zenoh-router.json5)",
     )
     router.add_argument(
         "--cfg",
@@ -59,6 +65,78 @@ def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentPars
     router.set_defaults(run=_run_router, handler=_run_router)
 
 
+def _add_client(
+    subparsers: argparse._SubParsersAction[OneLineParser],
+    parents: list[OneLineParser],
+) -> None:
+    client = subparsers.add_parser(
+        "client",
+        parents=parents,
+        help="command or watch a daemon over zenoh (through a router)",
+        description="Talk to a daemon started with forceplan run --zenoh-connect, through a "
+        "router (forceplan router).",
+    )
+    client.add_argument("--cell", default="cell1", help="the cell's name ([cell].name)")
+    client.add_argument("--arm", default="rob1", help="the arm to watch ([cell.arms].name)")
+    client.add_argument(
+        "--connect",
+        action="append",
+        type=flags.zenoh_endpoint,
+        metavar="ENDPOINT",
+        help=f"the router's endpoint, repeatable (default {DEFAULT_ENDPOINT})",
+    )
+    client.add_argument(
+        "--config",
+        type=flags.existing_file,
+        metavar="FILE",
+        help="zenoh json5 client config (credentials, TLS)",
+    )
+    client.add_argument(
+        "--timeout",
+        type=flags.positive_float,
+        default=2.0,
+        metavar="S",
+        help="seconds to wait for a command's reply (default 2)",
+    )
+    client.add_argument(
+        "--json", action="store_true", help="print JSON (one object per line) for scripts"
+    )
+    actions = client.add_subparsers(dest="action", required=True, metavar="ACTION")
+    for name, text in _SIMPLE.items():
+        actions.add_parser(name, parents=parents, help=text, description=text)
+    force = actions.add_parser(
+        "set-force",
+        parents=parents,
+        help="override the task's desired normal force, in newtons",
+        description="Override the desired normal force (N) until the task ends; refused "
+        "beyond the daemon's safety limits.",
+    )
+    force.add_argument("newtons", type=flags.finite_float, help="desired normal force, N")
+    load = actions.add_parser(
+        "load-task",
+        parents=parents,
+        help="replace the task with an experiment file's (when idle or done)",
+        description="Replace the task with the [task] of an experiment file of the same cell.",
+    )
+    load.add_argument("file", type=flags.existing_file, help="experiment file (TOML)")
+    watch = actions.add_parser(
+        "watch",
+        parents=parents,
+        help="follow the state: a live table on a terminal, one line per state change otherwise",
+        description="A live table on a terminal; otherwise one line per state change and a "
+        "summary at the end (JSON lines with --json).",
+    )
+    watch.add_argument(
+        "--duration", type=flags.positive_float, metavar="S", help="stop after S seconds"
+    )
+    watch.add_argument(
+        "--count-only",
+        action="store_true",
+        help="print only the JSON summary of what was received (counts, losses)",
+    )
+    client.set_defaults(run=_run_client, handler=_run_client)
+
+
 def _run_router(args: argparse.Namespace) -> int:
     from forceplan.service.remote.router import run_router
 
@@ -66,119 +144,68 @@ def _run_router(args: argparse.Namespace) -> int:
     overrides: dict[str, object] = {}
     for item in args.cfg:
         key, sep, value = item.partition(":")
+        if not sep or not key:
+            raise UserError(f"--cfg {item!r}: expected KEY:JSON")
         try:
             overrides[key] = json.loads(value)
         except json.JSONDecodeError as exc:
-            print(f"--cfg {item!r}: expected KEY:JSON ({exc})", file=sys.stderr)
-            return 2
-        if not sep or not key:
-            print(f"--cfg {item!r}: expected KEY:JSON", file=sys.stderr)
-            return 2
-    try:
-        return run_router(listen, args.config, overrides)
-    except zenoh.ZError as exc:
-        print(f"router failed: {exc}", file=sys.stderr)
-        return 1
+            raise UserError(f"--cfg {item!r}: the value is not JSON ({exc})") from None
+    return run_router(listen, args.config, overrides)
 
 
 def _run_client(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from forceplan.adapters.zenoh.config import SessionSettings, open_session
+    from forceplan.service.errors import clean_library_text
+    from forceplan.service.remote.client import ControlClient
+
     connect = args.connect or ([] if args.config else [DEFAULT_ENDPOINT])
+    where = ", ".join(connect) or str(args.config)
     settings = SessionSettings(mode="client", connect=connect, config_path=args.config)
     try:
         session = open_session(settings)
     except zenoh.ZError as exc:
-        print(f"cannot reach zenoh at {', '.join(connect) or args.config}: {exc}", file=sys.stderr)
-        return 2
+        raise UserError(
+            f"cannot reach a zenoh router at {where}: {clean_library_text(str(exc))}",
+            "start one with forceplan router, and the daemon with forceplan run CONFIG "
+            f"--zenoh-connect {where}",
+        ) from None
     with session:
         if args.action == "watch":
-            return _watch(session, args)
-        return _command(ControlClient(session, args.cell), args)
+            from forceplan.service.remote.watch import watch
+
+            return watch(session, args, where)
+        return _command(ControlClient(session, args.cell), args, where)
 
 
-def _command(client: ControlClient, args: argparse.Namespace) -> int:
+def _command(client: Any, args: argparse.Namespace, where: str) -> int:
     if args.action == "set-force":
         reply = client.set_force(args.newtons, timeout=args.timeout)
     elif args.action == "load-task":
         reply = client.load_task(args.file.read_text(), timeout=args.timeout)
     else:
         reply = client.call(args.action, timeout=args.timeout)
-    print(json.dumps(reply, default=str))
+    if args.json:
+        print(json.dumps(reply, default=str))
+    elif reply.get("code") == "no_reply":
+        raise UserError(
+            f"no reply from cell {args.cell!r} within {args.timeout:g} s",
+            no_reply_hint(args.cell, where),
+        )
+    elif args.action == "status" and reply.get("ok"):
+        print("\n".join(format_status(reply.get("status") or {})))
+    else:
+        print(format_reply(args.action, reply))
     return 0 if reply.get("ok") else 1
 
 
-def _watch(session: zenoh.Session, args: argparse.Namespace) -> int:
-    deadline = None if args.duration is None else time.monotonic() + args.duration
-    with StateWatcher(session, args.cell, args.arm) as watcher:
-        try:
-            if args.count_only:
-                _sleep_until(deadline)
-            else:
-                _live_view(watcher, args, deadline)
-        except KeyboardInterrupt:
-            pass
-        streams = watcher.snapshot()
-        summary = {
-            "arms": {arm: stats.summary() for arm, stats in streams.items()},
-            "received": sum(s.received for s in streams.values()),
-            "daemon_alive": watcher.daemon_alive(),
-            "presence_events": len(watcher.presence_events),
-        }
-    if not args.count_only:
-        print()  # the live table leaves the cursor on its last line
-    print(json.dumps(summary))
-    return 0
-
-
-def _sleep_until(deadline: float | None) -> None:
-    while deadline is None or time.monotonic() < deadline:
-        time.sleep(0.1 if deadline is None else max(0.0, min(0.1, deadline - time.monotonic())))
-
-
-def _live_view(watcher: StateWatcher, args: argparse.Namespace, deadline: float | None) -> None:
-    from rich.live import Live
-
-    with Live(_render(watcher, args), refresh_per_second=10, transient=False) as live:
-        while deadline is None or time.monotonic() < deadline:
-            time.sleep(0.1)
-            live.update(_render(watcher, args))
-
-
-def _render(watcher: StateWatcher, args: argparse.Namespace) -> Any:
-    from rich.table import Table
-
-    alive = "[green]up[/]" if watcher.daemon_alive() else "[red]down[/]"
-    table = Table(title=f"forceplan {args.cell} — daemon {alive}")
-    for column in ("arm", "state", "F_d,z N", "F_z N", "|x_d - x| mm", "recv", "lost"):
-        table.add_column(column, justify="right")
-    for arm, stats in sorted(watcher.snapshot().items()):
-        table.add_row(arm, *_row(stats))
-    return table
-
-
-def _row(stats: StreamStats) -> list[str]:
-    latest = stats.latest
-    force = latest.get("force") or []
-    fz = f"{force[2]:.2f}" if len(force) >= 3 else "-"
-    desired = latest.get("force_desired") or []
-    error = latest.get("position_error") or []
-    e_mm = f"{1000.0 * sum(v * v for v in error) ** 0.5:.3f}" if error else "-"
-    fd_text = f"{desired[2]:.2f}" if len(desired) >= 3 else "-"
-    return [
-        str(latest.get("state", "-")),
-        fd_text,
-        fz,
-        e_mm,
-        str(stats.received),
-        str(stats.missing),
-    ]
-
-
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="forceplan")
+    parser = OneLineParser(prog="forceplan")
+    parser.add_argument("--debug", action="store_true", help="tracebacks for errors")
     add_subcommands(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
-    result: int = args.run(args)
-    return result
+    return guard(f"forceplan {args.command}", lambda: int(args.run(args)), debug=args.debug)
 
 
 if __name__ == "__main__":

@@ -106,6 +106,7 @@ class StateWatcher:
     def __init__(self, session: zenoh.Session, cell: str, arm: str | None = None) -> None:
         self._lock = threading.Lock()
         self._streams: dict[str, StreamStats] = {}
+        self._changes: list[tuple[str, dict[str, Any]]] = []
         self.presence: dict[str, bool] = {}
         self.presence_events: list[tuple[str, bool]] = []
         key = keys.state_key(cell, arm) if arm else keys.all_states(cell)
@@ -120,8 +121,11 @@ class StateWatcher:
             stats = self._streams.setdefault(arm, StreamStats())
             if message is None:
                 stats.bad += 1
-            else:
-                stats.add(message)
+                return
+            before = stats.latest.get("state")
+            stats.add(message)
+            if message.get("state") != before and stats.latest is message:
+                self._changes.append((arm, message))
 
     def _on_presence(self, key: str, alive: bool) -> None:  # zenoh thread
         with self._lock:
@@ -131,6 +135,13 @@ class StateWatcher:
     def daemon_alive(self) -> bool:
         with self._lock:
             return self.presence.get(self.daemon_key, False)
+
+    def take_changes(self) -> list[tuple[str, dict[str, Any]]]:
+        """(arm, message) for each state change (and each arm's first message) since the
+        last call, in arrival order."""
+        with self._lock:
+            changes, self._changes = self._changes, []
+        return changes
 
     def snapshot(self) -> dict[str, StreamStats]:
         """A copy of the per-arm stats (latest message included)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import time
@@ -74,24 +75,45 @@ def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
         assert stats.received > 50
         assert watcher.daemon_alive()
 
-        cli = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "forceplan.service.cli",
-                "client",
-                "--connect",
-                endpoint,
-                "stop",
-            ],
+        shown = _client(endpoint, "status")
+        assert shown.returncode == 0, shown.stderr
+        assert "rob1: track; normal force" in shown.stdout, shown.stdout
+        # Off a terminal, watch prints one line per state change as it happens.
+        watch = subprocess.Popen(
+            [*_CLIENT, "--connect", endpoint, "watch"],
             cwd=REPO,
-            capture_output=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
-            timeout=30,
         )
+        time.sleep(3.0)  # the watcher is subscribed and has seen `track`
+        cli = _client(endpoint, "stop")
         assert cli.returncode == 0, cli.stdout + cli.stderr
+        assert cli.stdout.strip() == "stop: accepted"
         status = _wait_for_state(client, "done")
         assert status["arms"]["rob1"]["fault"] is None
+        time.sleep(1.0)
+        watch.send_signal(signal.SIGINT)
+        out, err = watch.communicate(timeout=30)
+        assert watch.returncode == 0, err
+        lines = out.splitlines()
+        assert lines[0] == "daemon up", out
+        states = [line.split(": ", 1)[1].split(",")[0] for line in lines if "rob1: " in line]
+        assert states[:3] == ["track", "retract", "done"], out
+        assert lines[-1].startswith("received rob1 "), out
+
+
+_CLIENT = [sys.executable, "-m", "forceplan.service.cli", "client"]
+
+
+def _client(endpoint: str, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*_CLIENT, "--connect", endpoint, *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
 
 
 @pytest.mark.timeout(300)

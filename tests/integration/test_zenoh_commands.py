@@ -86,15 +86,24 @@ def test_cli_client_commands(router: str) -> None:
         router,
     ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def client(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([*base, *args], cwd=ROOT, env=env, capture_output=True,
+                              text=True, timeout=60)  # fmt: skip
+
     try:
-        ok = subprocess.run([*base, "set-force", "7"], cwd=ROOT, env=env, capture_output=True,
-                            text=True, timeout=60)  # fmt: skip
+        ok = client("--json", "set-force", "7")
         assert ok.returncode == 0, ok.stderr
         assert json.loads(ok.stdout) == {"ok": True, "v": 1}
-        refused = subprocess.run([*base, "resume"], cwd=ROOT, env=env, capture_output=True,
-                                 text=True, timeout=60)  # fmt: skip
+        refused = client("--json", "resume")
         assert refused.returncode == 1
         assert "not paused" in json.loads(refused.stdout)["error"]
+        # For people: one line naming the command and the daemon's reason.
+        human = client("resume")
+        assert human.returncode == 1
+        assert human.stdout.startswith("resume: refused: not paused"), human.stdout
+        accepted = client("set-force", "7")
+        assert accepted.stdout.strip() == "set-force: accepted"
     finally:
         stop(service)
 
