@@ -108,7 +108,7 @@ def _add_client(
         "set-force",
         parents=parents,
         help="override the task's desired normal force, in newtons",
-        description="Override the desired normal force (N) until the task ends; refused "
+        description="Override the desired normal force of the running task (N); refused "
         "beyond the daemon's safety limits.",
     )
     force.add_argument("newtons", type=flags.finite_float, help="desired normal force, N")
