@@ -1,0 +1,63 @@
+"""What the plots mark: phases from the cycles, and the events worth a line."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from forceplan.service.analysis.coverage import phases
+from forceplan.service.analysis.plot_style import DESIRED, MEASURED, marks
+from forceplan.service.analysis.telemetry import CycleTable, Event
+
+
+def _table(states: list[str]) -> CycleTable:
+    n = len(states)
+    zeros3 = np.zeros((n, 3))
+    zeros6 = np.zeros((n, 6))
+    return CycleTable(
+        arm="rob1",
+        t=0.5 + 0.004 * np.arange(n, dtype=np.float64),
+        state=np.array(states),
+        q=zeros6,
+        q_d=zeros6,
+        x=zeros3,
+        x_0=zeros3,
+        x_d=zeros3,
+        f=zeros3,
+        f_d=zeros3,
+        e_f=zeros3,
+        x_f=zeros3,
+        outer=np.zeros(n, dtype=bool),
+        latency_s=np.zeros(n),
+    )
+
+
+def test_phases_are_the_runs_of_one_state() -> None:
+    table = _table(["approach"] * 3 + ["contact"] * 2 + ["track"] * 4 + ["retract"])
+    runs = phases(table)
+    assert [(p.state, round(p.t0, 3), round(p.t1, 3)) for p in runs] == [
+        ("approach", 0.5, 0.508),
+        ("contact", 0.512, 0.516),
+        ("track", 0.52, 0.532),
+        ("retract", 0.536, 0.536),
+    ]
+
+
+def test_contact_operator_commands_and_faults_are_marked() -> None:
+    events = [
+        Event(1.0, "rob1", "idle->approach", "start requested"),
+        Event(2.0, "rob1", "approach->contact", "contact detected at 2.0 N"),
+        Event(3.0, "rob1", "operator:pause", ""),
+        Event(4.0, "rob1", "operator:set-force", "12 N"),
+        Event(5.0, "rob1", "retract->fault", "normal force above the limit"),
+    ]
+    assert [(m.t, m.label, m.kind) for m in marks(events, t_origin=1.0)] == [
+        (1.0, "contact", "contact"),
+        (2.0, "pause", "operator"),
+        (3.0, "set-force 12 N", "operator"),
+        (4.0, "fault", "fault"),
+    ]
+
+
+def test_desired_is_dashed_over_measured_in_another_colour() -> None:
+    assert DESIRED["zorder"] > MEASURED["zorder"]
+    assert DESIRED["color"] != MEASURED["color"] and DESIRED["linestyle"] != "-"
