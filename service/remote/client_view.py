@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["StateChanges", "format_reply", "format_status", "no_reply_hint", "state_line"]
+__all__ = ["format_reply", "format_status", "no_reply_hint", "state_line"]
 
 
 def no_reply_hint(cell: str, endpoints: str) -> str:
@@ -78,17 +78,3 @@ def state_line(arm: str, message: dict[str, Any]) -> str:
     if message.get("fault"):
         line += f", fault: {message['fault']}"
     return line
-
-
-class StateChanges:
-    """Remembers each arm's last state; `changed` is True on the first message and on a change."""
-
-    def __init__(self) -> None:
-        self._last: dict[str, str] = {}
-
-    def changed(self, arm: str, message: dict[str, Any]) -> bool:
-        state = str(message.get("state", "?"))
-        if self._last.get(arm) == state:
-            return False
-        self._last[arm] = state
-        return True

@@ -135,6 +135,7 @@ def test_a_users_mistake_is_one_line(name: str, tmp_path: Path) -> None:
     assert "Traceback" not in result.stderr
     assert lines[0].startswith("forceplan "), lines[0]
     assert cause in lines[0], lines[0]
+    assert ".rs:" not in lines[0]  # no library internals (zenoh's Rust source paths)
     assert not (tmp_path / "o").exists()  # a run that never started leaves no folder
 
 

@@ -108,6 +108,19 @@ def test_cli_client_commands(router: str) -> None:
         stop(service)
 
 
+def test_cli_client_says_what_to_start_when_no_daemon_answers(router: str) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    result = subprocess.run(
+        [sys.executable, "-m", "forceplan.service.cli", "client", "--connect", router,
+         "--timeout", "0.5", "status"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1, result.stderr
+    assert "no reply from cell 'cell1' within 0.5 s" in result.stderr
+    assert f"forceplan run CONFIG --zenoh-connect {router}" in result.stderr
+
+
 def test_killed_service_token_disappears_within_2s(router: str) -> None:
     with (
         open_session(SessionSettings(connect=[router])) as session,
