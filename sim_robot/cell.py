@@ -13,6 +13,7 @@ import numpy as np
 from forceplan.sim_robot.arm import Arm, ArmFeedback
 from forceplan.sim_robot.config import SimFile, arm_config
 from forceplan.sim_robot.motion import Command, Mci
+from forceplan.sim_robot.session_log import SessionLog
 
 logger = logging.getLogger("sim_robot")
 
@@ -39,6 +40,8 @@ class Cell:
         self.steps = sim.steps_per_cycle
         for arm in self.arms:
             arm.motion.start_session(0.0, arm.plant.q)
+        self._logs = [SessionLog(logger, arm.name) for arm in self.arms]
+        self._answered = [False] * len(self.arms)
 
     def accept(self, i: int, cmd: Command) -> None:
         self.arms[i].accept(cmd, self.t)
@@ -46,7 +49,7 @@ class Cell:
     def step_cycle(self) -> list[int]:
         """Advance one cycle; returns the arms whose EGM session restarted (new seqno 0)."""
         arms = self.arms
-        before = [(a.motion.mci, a.motors_on) for a in arms]
+        before = [(a.motion.mci, a.motors_on, a.motion.last_msg_at) for a in arms]
         for _ in range(self.steps):
             for arm in arms:
                 arm.step()
@@ -55,16 +58,19 @@ class Cell:
         restarted: list[int] = []
         for i, arm in enumerate(arms):
             self._supervise(i, arm, restarted)
-            if (arm.motion.mci, arm.motors_on) != before[i]:
-                logger.warning(
-                    "t=%.3f %s: MCI %s, motors %s (%s)",
-                    self.t,
-                    arm.name,
-                    arm.motion.mci.name,
-                    "on" if arm.motors_on else "off",
-                    arm.motion.reason or "new session",
-                )
+            self._log_changes(i, arm, before[i])
         return restarted
+
+    def _log_changes(self, i: int, arm: Arm, before: tuple[Mci, bool, float | None]) -> None:
+        mo = arm.motion
+        if (mo.mci, arm.motors_on) != before[:2]:
+            if mo.mci == Mci.RUNNING:
+                self._answered[i] = False  # a new session
+            answered = before[2] is not None  # the ended session had sensor messages
+            self._logs[i].change(self.t, mo.mci.name, arm.motors_on, mo.reason, answered)
+        elif mo.mci == Mci.RUNNING and mo.last_msg_at is not None and not self._answered[i]:
+            self._answered[i] = True
+            self._logs[i].answered(self.t)
 
     def _supervise(self, i: int, arm: Arm, restarted: list[int]) -> None:
         sim = self.cfg.sim

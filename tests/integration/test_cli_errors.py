@@ -172,3 +172,16 @@ def test_debug_shows_the_traceback(tmp_path: Path) -> None:
     assert result.returncode == 2
     assert "Traceback" in result.stderr
     assert result.stderr.splitlines()[-1].startswith("forceplan report: ")
+
+
+@pytest.mark.timeout(120)
+def test_the_sim_runs_on_its_own_parts_and_warns_of_the_daemons(tmp_path: Path) -> None:
+    broken = _edited(tmp_path, "b.toml", "max_force =", "max_forse =")
+    result = forceplan("sim", str(broken), "--duration", "0.2")
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if "warning" in line]
+    assert warnings == [
+        f"forceplan sim: warning: the daemon will refuse this file: {broken.resolve()}: "
+        "safety.max_forse: Extra inputs are not permitted"
+    ]
+    assert "READY" in result.stdout
