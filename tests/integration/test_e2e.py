@@ -45,6 +45,8 @@ def _demo(out: Path, *extra: str) -> dict[str, dict[str, Any]]:
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "paper" in result.stdout  # the Table-1-style comparison was printed
+    assert "100 %" in result.stdout and "rob1: done" in result.stdout  # the bar's final state
+    assert "covers: phase track" in result.stdout and "caveat" not in result.stdout
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["experiment"] == "exp1"
     assert metrics["outer_rate_hz"] == 25
