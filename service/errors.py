@@ -73,10 +73,9 @@ def describe(exc: BaseException) -> str | None:
     if isinstance(exc, UserError):
         return str(exc)
     # Both processes' config errors name the file and the field.
-    from forceplan.service.config import ConfigError
-    from forceplan.sim_robot.config import ConfigError as SimConfigError
+    from forceplan.adapters.cellfile import ConfigError
 
-    if isinstance(exc, ConfigError | SimConfigError):
+    if isinstance(exc, ConfigError):
         return " ".join(str(exc).split())
     from forceplan.service.runtime.links import UnknownLinkError
 

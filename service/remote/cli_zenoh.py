@@ -16,19 +16,12 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from forceplan.adapters.zenoh.schemas import COMMAND_TABLE, Command
 from forceplan.service import flags
 from forceplan.service.errors import OneLineParser, UserError, guard
 from forceplan.service.remote.client_view import format_reply, format_status, no_reply_hint
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-_SIMPLE = {
-    "status": "print the daemon's state, task, counters and drops",
-    "start": "start the loaded task (from idle or done)",
-    "stop": "retract and stop the task; a fault is acknowledged",
-    "pause": "freeze the task time and hold the reference (the force law keeps running)",
-    "resume": "continue a paused task",
-    "tare": "zero the force sensor (refused in contact)",
-}
 
 
 def add_subcommands(
@@ -102,23 +95,16 @@ def _add_client(
         "--json", action="store_true", help="print JSON (one object per line) for scripts"
     )
     actions = client.add_subparsers(dest="action", required=True, metavar="ACTION")
-    for name, text in _SIMPLE.items():
-        actions.add_parser(name, parents=parents, help=text, description=text)
-    force = actions.add_parser(
-        "set-force",
-        parents=parents,
-        help="override the task's desired normal force, in newtons",
-        description="Override the desired normal force of the running task (N); refused "
-        "beyond the daemon's safety limits.",
-    )
-    force.add_argument("newtons", type=flags.finite_float, help="desired normal force, N")
-    load = actions.add_parser(
-        "load-task",
-        parents=parents,
-        help="replace the task with an experiment file's (when idle or done)",
-        description="Replace the task with the [task] of an experiment file of the same cell.",
-    )
-    load.add_argument("file", type=flags.existing_file, help="experiment file (TOML)")
+    for command in COMMAND_TABLE:  # one subcommand per remote command, a positional per field
+        action = actions.add_parser(
+            command.cli_name, parents=parents, help=command.help, description=command.help
+        )
+        action.set_defaults(command=command)
+        for field, info in command.request.model_fields.items():
+            if field == "toml":  # the CLI reads the file; the wire carries its text
+                action.add_argument("file", type=flags.existing_file, help="experiment file (TOML)")
+            else:
+                action.add_argument(field, type=flags.finite_float, help=info.description)
     watch = actions.add_parser(
         "watch",
         parents=parents,
@@ -180,12 +166,12 @@ def _run_client(args: argparse.Namespace) -> int:
 
 
 def _command(client: Any, args: argparse.Namespace, where: str) -> int:
-    if args.action == "set-force":
-        reply = client.set_force(args.newtons, timeout=args.timeout)
-    elif args.action == "load-task":
-        reply = client.load_task(args.file.read_text(), timeout=args.timeout)
-    else:
-        reply = client.call(args.action, timeout=args.timeout)
+    command: Command = args.command
+    fields = {
+        field: args.file.read_text() if field == "toml" else getattr(args, field)
+        for field in command.request.model_fields
+    }
+    reply = client.call(command.name, fields, timeout=args.timeout)
     if args.json:
         print(json.dumps(reply, default=str))
     elif reply.get("code") == "no_reply":

@@ -6,9 +6,13 @@ Pure functions from the decoded msgpack maps (docs/zenoh.md) to text; no zenoh h
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 __all__ = ["format_reply", "format_status", "no_reply_hint", "state_line"]
+
+
+_REJECTED = re.compile(r"^[a-z_-]+ rejected: ")
 
 
 def no_reply_hint(cell: str, endpoints: str) -> str:
@@ -62,8 +66,8 @@ def format_reply(action: str, reply: dict[str, Any]) -> str:
     if reply.get("ok"):
         return f"{action}: accepted"
     error = str(reply.get("error", "no reason given"))
-    if reply.get("code") == "rejected":
-        return f"{action}: refused: {error.removeprefix(f'{action} rejected: ')}"
+    if reply.get("code") == "rejected":  # the daemon says "<wire name> rejected: <reason>"
+        return f"{action}: refused: {_REJECTED.sub('', error, count=1)}"
     return f"{action}: failed: {error}"
 
 
