@@ -19,7 +19,10 @@ from forceplan.service.analysis.telemetry import CycleTable, Event, Recording
 __all__ = ["OPERATOR_PREFIX", "Coverage", "Phase", "coverage", "phases"]
 
 OPERATOR_PREFIX = "operator:"
+LINK_PREFIX = "link:"
 TRACK = "track"
+# Operator commands that change a run while it is scored (a start or status does not).
+ALTERING = frozenset({"pause", "resume", "set_force", "set-force", "tare", "stop"})
 # The tracked time may fall short of the task's duration by a few outer steps.
 DURATION_SLACK_S = 0.2
 
@@ -45,6 +48,7 @@ class Coverage:
     operator_events: list[Event]
     faults: list[Event]
     samples: int
+    restarts: list[Event] = field(default_factory=list)  # robot sessions after the first
     caveats: list[str] = field(default_factory=list)
 
     @property
@@ -78,6 +82,7 @@ class Coverage:
             "samples": self.samples,
             "operator_events": [_event_json(e) for e in self.operator_events],
             "faults": [_event_json(e) for e in self.faults],
+            "session_restarts": [_event_json(e) for e in self.restarts],
             "caveats": list(self.caveats),
         }
 
@@ -87,8 +92,8 @@ def _event_json(e: Event) -> dict[str, Any]:
 
 
 def _event_text(e: Event) -> str:
-    name = e.kind.removeprefix(OPERATOR_PREFIX)
-    detail = f" {e.detail}" if e.detail else ""
+    name = e.kind.removeprefix(OPERATOR_PREFIX).replace("_", "-")
+    detail = f" {e.detail}" if e.detail and e.detail != "accepted" else ""
     return f"{name}{detail} at {e.t:.1f} s"
 
 
@@ -127,6 +132,7 @@ def coverage(
     ours = [e for e in rec.events if e.arm in (arm, "", "*", "cell")]
     operator = [e for e in ours if e.kind.startswith(OPERATOR_PREFIX)]
     faults = [e for e in ours if e.kind.endswith("->fault")]
+    sessions = [e for e in ours if e.kind == f"{LINK_PREFIX}session_started"]
     finished = any(e.kind == "track->retract" and e.detail == "task finished" for e in ours)
     duration = _task_duration(rec.meta)
     if window is None and tracks:
@@ -142,6 +148,7 @@ def coverage(
         operator_events=operator,
         faults=faults,
         samples=samples,
+        restarts=sessions[1:],
     )
     result.caveats.extend(_caveats(result, len(tracks)))
     return result
@@ -159,10 +166,22 @@ def _caveats(c: Coverage, track_runs: int) -> list[str]:
         out.append(f"only {c.tracked_s:.1f} s of the task's {c.task_duration_s:g} s were tracked")
     if track_runs > 1:
         out.append(f"the task was tracked in {track_runs} separate stretches")
-    if c.operator_events:
+    changed = [e for e in c.operator_events if _alters(e, c.window)]
+    if changed:
+        out.append("the operator changed the run: " + ", ".join(_event_text(e) for e in changed))
+    if c.restarts:
         out.append(
-            "the operator changed the run: " + ", ".join(_event_text(e) for e in c.operator_events)
+            "the robot's session restarted: " + ", ".join(f"at {e.t:.1f} s" for e in c.restarts)
         )
     for fault in c.faults:
         out.append(f"fault at {fault.t:.1f} s: {fault.detail}")
     return out
+
+
+def _alters(e: Event, window: tuple[float, float] | None) -> bool:
+    """A task loaded over the wire is not the file's; other commands matter while scored."""
+    name = e.kind.removeprefix(OPERATOR_PREFIX)
+    if name in ("load_task", "load-task"):
+        return True
+    inside = window is None or window[0] <= e.t <= window[1]
+    return name in ALTERING and inside

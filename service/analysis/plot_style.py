@@ -53,17 +53,26 @@ class Mark:
 
 
 def marks(events: Sequence[Event], t_origin: float) -> list[Mark]:
-    """The events worth a mark: the first contact, every operator command, every fault."""
+    """The events worth a mark: contact, every operator command, every fault, and robot
+    sessions lost or started after the first."""
     out: list[Mark] = []
+    sessions = 0
     for e in events:
         t = e.t - t_origin
         if e.kind == "approach->contact":
             out.append(Mark(t, "contact", "contact"))
         elif e.kind.startswith(OPERATOR_PREFIX):
-            name = e.kind.removeprefix(OPERATOR_PREFIX)
-            out.append(Mark(t, f"{name} {e.detail}".strip(), "operator"))
+            name = e.kind.removeprefix(OPERATOR_PREFIX).replace("_", "-")
+            detail = "" if e.detail == "accepted" else e.detail
+            out.append(Mark(t, f"{name} {detail}".strip(), "operator"))
         elif e.kind.endswith("->fault"):
             out.append(Mark(t, "fault", "fault"))
+        elif e.kind == "link:session_lost":
+            out.append(Mark(t, "session lost", "fault"))
+        elif e.kind == "link:session_started":
+            sessions += 1
+            if sessions > 1:
+                out.append(Mark(t, "new session", "fault"))
     return out
 
 
