@@ -149,14 +149,15 @@ def test_an_interrupted_and_altered_run_says_so_above_the_table(tmp_path: Path) 
     assert "not closed" in caveats
     assert "did not run to its end" in caveats
     assert "pause at 1.0 s" in caveats and "set-force 12 N at 1.5 s" in caveats
-    assert "start" not in caveats  # starting the task changes nothing
+    assert "start at" not in caveats  # starting the task changes nothing
     assert "the robot's session restarted: at 1.6 s" in caveats  # the first was no restart
     assert any("recovered" in note for note in result.notes)
     console = Console(width=200, record=True, color_system=None)
     print_report(result, console)
     text = console.export_text()
     assert text.index("caveat:") < text.index("vs paper Table 1")  # above the comparison
-    assert "operator events: start at 0.1 s, pause at 1.0 s, resume at 1.2 s, set-force 12 N" in text
+    told = "operator events: start at 0.1 s, pause at 1.0 s, resume at 1.2 s, set-force 12 N"
+    assert told in text
     doc = json.loads(result.metrics_path.read_text())["coverage"]
     assert [e["kind"] for e in doc["operator_events"]] == [k for _, k, _ in events[1:5]]
     assert doc["complete"] is False
