@@ -8,6 +8,7 @@ Each reason a run is not the paper's experiment becomes a caveat printed above t
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from typing import Any
@@ -131,7 +132,9 @@ def coverage(
     tracked = sum(p.t1 - p.t0 for p in tracks)
     ours = [e for e in rec.events if e.arm in (arm, "", "*", "cell")]
     operator = [e for e in ours if e.kind.startswith(OPERATOR_PREFIX)]
-    faults = [e for e in ours if e.kind.endswith("->fault")]
+    # A fault after the task was done (the robot gone at the end) does not touch the run.
+    done = next((e.t for e in ours if e.kind.endswith("->done")), math.inf)
+    faults = [e for e in ours if e.kind.endswith("->fault") and e.t <= done]
     sessions = [e for e in ours if e.kind == f"{LINK_PREFIX}session_started"]
     finished = any(e.kind == "track->retract" and e.detail == "task finished" for e in ours)
     duration = _task_duration(rec.meta)

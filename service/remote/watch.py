@@ -19,6 +19,7 @@ from forceplan.service.remote.client import StateWatcher, StreamStats
 from forceplan.service.remote.client_view import state_line
 
 POLL_S = 0.1
+PRESENCE_GRACE_S = 1.0  # the router's answer about the daemon's token takes a moment
 
 
 def watch(session: zenoh.Session, args: argparse.Namespace, where: str) -> int:
@@ -75,9 +76,10 @@ def _sleep_until(deadline: float | None) -> None:
 
 def _lines(watcher: StateWatcher, args: argparse.Namespace, deadline: float | None) -> None:
     alive: bool | None = None
+    unsure_until = time.monotonic() + PRESENCE_GRACE_S
     while deadline is None or time.monotonic() < deadline:
         now_alive = watcher.daemon_alive()
-        if now_alive != alive:
+        if now_alive != alive and (now_alive or time.monotonic() > unsure_until):
             alive = now_alive
             _emit(args, {"daemon_alive": alive}, f"daemon {'up' if alive else 'not seen'}")
         for arm, message in watcher.take_changes():

@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 
 from forceplan.adapters.zenoh.config import SessionSettings, open_session
+from forceplan.service.analysis.report import report
 from forceplan.service.processes import CellProcesses
 from forceplan.service.remote.client import ControlClient, StateWatcher
 
@@ -105,6 +106,16 @@ def test_commands_over_zenoh_reach_the_running_daemon(tmp_path: Path) -> None:
         states = [line.split(": ", 1)[1].split(",")[0] for line in lines if "rob1: " in line]
         assert states[:3] == ["track", "retract", "done"], out
         assert lines[-1].startswith("received rob1 "), out
+    # The report of this run says what the operator did, above the comparison.
+    result = report(tmp_path / "run.mcap", tmp_path / "report")
+    assert result.coverage is not None
+    caveats = " | ".join(result.coverage.caveats)
+    assert "the operator changed the run: " in caveats
+    for command in ("set-force 12 N at", "pause at", "resume at", "stop at"):
+        assert command in caveats
+    assert "did not run to its end" in caveats
+    assert "set-force 100" not in caveats  # refused, so nothing changed
+    assert "fault" not in caveats  # the harness stops the sim after the task: not the run's
 
 
 _CLIENT = [sys.executable, "-m", "forceplan.service.cli", "client"]
