@@ -40,6 +40,8 @@ PHASE_COLOURS = {
 }
 # A phase name's width per character, as a fraction of the time axis (8 pt on an 8 in figure).
 NAME_CHAR_WIDTH = 0.009
+# Events closer than this fraction of the time axis share one mark and one label.
+MARK_GAP = 0.015
 EVENT_COLOURS = {"contact": "#555555", "operator": "#8e24aa", "fault": "#c62828"}
 
 
@@ -119,8 +121,29 @@ def shade_phases(ax: Axes, phases: Sequence[Phase], t_origin: float, *, names: b
         )
 
 
+def _grouped(items: Sequence[Mark], gap: float) -> list[Mark]:
+    """Marks closer than `gap` drawn as one, labels joined, in the most severe colour."""
+    severity = {"contact": 0, "operator": 1, "fault": 2}
+    groups: list[list[Mark]] = []
+    for mark in sorted(items, key=lambda m: m.t):
+        if groups and mark.t - groups[-1][0].t < gap:
+            groups[-1].append(mark)
+        else:
+            groups.append([mark])
+    return [
+        Mark(
+            group[0].t,
+            ", ".join(dict.fromkeys(m.label for m in group)),
+            max((m.kind for m in group), key=severity.__getitem__),
+        )
+        for group in groups
+    ]
+
+
 def draw_marks(ax: Axes, items: Sequence[Mark], *, labels: bool) -> None:
-    for mark in items:
+    """Vertical lines at the events (call after plotting: uses the axis' time span)."""
+    lo, hi = ax.get_xlim()
+    for mark in _grouped(items, MARK_GAP * (hi - lo)):
         colour = EVENT_COLOURS[mark.kind]
         ax.axvline(mark.t, color=colour, linewidth=0.9, linestyle=":", zorder=4)
         if labels:

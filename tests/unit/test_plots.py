@@ -61,3 +61,18 @@ def test_contact_operator_commands_and_faults_are_marked() -> None:
 def test_desired_is_dashed_over_measured_in_another_colour() -> None:
     assert DESIRED["zorder"] > MEASURED["zorder"]
     assert DESIRED["color"] != MEASURED["color"] and DESIRED["linestyle"] != "-"
+
+
+def test_events_close_together_share_one_mark() -> None:
+    from forceplan.service.analysis.plot_style import Mark, _grouped
+
+    items = [
+        Mark(6.90, "set-force 12 N", "operator"),
+        Mark(6.91, "pause", "operator"),
+        Mark(9.0, "session lost", "fault"),
+        Mark(9.05, "stop", "operator"),
+    ]
+    assert _grouped(items, gap=0.2) == [
+        Mark(6.90, "set-force 12 N, pause", "operator"),
+        Mark(9.0, "session lost, stop", "fault"),  # the more severe colour
+    ]
