@@ -20,13 +20,14 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
+from forceplan import CONFIGS
 from forceplan.service.analysis.report import print_report, report
 from forceplan.service.errors import UserError
 from forceplan.service.preflight import check_cell_file
-from forceplan.service.processes import REPO_ROOT, last_log_line, running_cell
+from forceplan.service.processes import last_log_line, running_cell
 from forceplan.service.rundir import LOCK_FD_ENV, claim_run_dir
 
-EXPERIMENTS = {"exp1": REPO_ROOT / "configs" / "exp1_rigid_circle.toml"}
+EXPERIMENTS = {"exp1": CONFIGS / "exp1_rigid_circle.toml"}
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
     config = options.config or EXPERIMENTS[options.experiment]
     check_cell_file(config, transport=options.transport)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    out_dir = options.out_dir or REPO_ROOT / "runs" / stamp
+    out_dir = options.out_dir or Path.cwd() / "runs" / stamp
     with claim_run_dir(out_dir, purpose="demo") as run_dir:
         console.print(
             f"[bold]forceplan demo {options.experiment}[/] — sim "

@@ -18,7 +18,7 @@ from typing import IO
 from forceplan.service.errors import UserError
 
 READY_TIMEOUT_S = 60.0
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[1]  # the checkout (tests and benchmarks only)
 
 
 def free_udp_port() -> int:
@@ -120,7 +120,7 @@ def running_cell(
     `out_dir`, and both are stopped (SIGTERM, then SIGKILL) on the way out. `daemon_env` and
     `pass_fds` go to the daemon only (the demo hands it its claim on `out_dir`)."""
     port = free_udp_port()
-    config, out_dir = config.resolve(), out_dir.resolve()  # the children run in REPO_ROOT
+    config, out_dir = config.resolve(), out_dir.resolve()
     python = sys.executable
     daemon_cmd = [python, "-m", "forceplan.service.cli", "run", str(config), "--out", str(out_dir)]
     daemon_cmd += ["--port", str(port), "--progress-json", "--transport", transport]
@@ -160,6 +160,5 @@ def _spawn(
         stderr=log,
         text=True,
         env=env,
-        cwd=REPO_ROOT,
         pass_fds=tuple(pass_fds),
     )
