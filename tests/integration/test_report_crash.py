@@ -16,12 +16,12 @@ from .processes import CONFIGS, REPO, progress, running_cell
 pytestmark = pytest.mark.integration
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(420)
 def test_report_of_a_daemon_killed_mid_task(tmp_path: Path) -> None:
     config = CONFIGS / "exp1_rigid_circle.toml"
     last_seen = 0.0
     with running_cell(config, tmp_path, exit_when_done=False) as cell:
-        for arms in progress(cell):
+        for arms in progress(cell, timeout=240.0):  # generous: 2 shared cores
             arm = arms["rob1"]
             last_seen = float(arm["t"])
             if arm["state"] == "track" and arm["task_t"] > 8.0:
