@@ -144,6 +144,11 @@ def _add_run(sub: Subparsers, common: OneLineParser) -> None:
         action="store_true",
         help="print a JSON progress line on stdout every 0.5 s (the demo reads it)",
     )
+    _add_run_zenoh(run)
+    run.set_defaults(handler=_run)
+
+
+def _add_run_zenoh(run: OneLineParser) -> None:
     run.add_argument(
         "--zenoh-connect",
         action="append",
@@ -166,7 +171,6 @@ def _add_run(sub: Subparsers, common: OneLineParser) -> None:
         metavar="N",
         help="publish every Nth robot cycle's state over zenoh (1: all, 250 Hz)",
     )
-    run.set_defaults(handler=_run)
 
 
 def _add_demo(sub: Subparsers, common: OneLineParser) -> None:

@@ -94,6 +94,11 @@ def _add_client(
     client.add_argument(
         "--json", action="store_true", help="print JSON (one object per line) for scripts"
     )
+    _add_actions(client, parents)
+    client.set_defaults(run=_run_client, handler=_run_client)
+
+
+def _add_actions(client: OneLineParser, parents: list[OneLineParser]) -> None:
     actions = client.add_subparsers(dest="action", required=True, metavar="ACTION")
     for command in COMMAND_TABLE:  # one subcommand per remote command, a positional per field
         action = actions.add_parser(
@@ -120,7 +125,6 @@ def _add_client(
         action="store_true",
         help="print only the JSON summary of what was received (counts, losses)",
     )
-    client.set_defaults(run=_run_client, handler=_run_client)
 
 
 def _run_router(args: argparse.Namespace) -> int:
