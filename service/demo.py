@@ -69,14 +69,19 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
         ) as cell:
             code = _follow(cell.daemon, cell.sim, console)
         if code != 0:
-            reason = last_log_line(out_dir / "daemon.log") or "no message"
+            log = out_dir / "daemon.log"
+            reason = last_log_line(log, "-> fault") or last_log_line(log) or "no message"
             console.print(f"[red]the daemon ended with code {code}:[/] {reason}")
         if not run_dir.keep_if_started():
             sim = last_log_line(out_dir / "sim.log") or "no message"
             raise UserError(
                 "the robot never connected: nothing was recorded", f"the sim said: {sim}"
             )
-        result = report(out_dir / "run.mcap", out_dir)
+        try:
+            result = report(out_dir / "run.mcap", out_dir)
+        except UserError as exc:  # e.g. a fault before the task was tracked: no table
+            console.print(f"[yellow]no table:[/] {exc}")
+            return code or 1
     print_report(result, console)
     console.print(f"recording: {out_dir / 'run.mcap'}; logs: {out_dir}/daemon.log, sim.log")
     return code
@@ -116,9 +121,7 @@ def _show(progress: Progress, bar: TaskID, line: str) -> dict[str, Any] | None:
     arms = message.get("progress", {})
     duration = float(message.get("duration", 1.0))
     for name, arm in arms.items():
-        done = min(float(arm["task_t"]) / duration, 1.0)
-        if arm["state"] in ("retract", "done"):
-            done = 1.0
+        done = min(float(arm["task_t"]) / duration, 1.0)  # 100 % only once it ended well
         status = f"{name}: {arm['state']}, t={arm['t']:.1f} s, F={arm['force']:.2f} N"
         progress.update(bar, completed=done, status=status)
     return dict(arms)

@@ -31,14 +31,15 @@ class ChildStartError(UserError):
     """A child process did not start; the message carries the last line of its log."""
 
 
-def last_log_line(path: Path) -> str | None:
-    """The last non-empty line of a child's log: its one-line error when it failed."""
+def last_log_line(path: Path, containing: str = "") -> str | None:
+    """The last non-empty line of a child's log (its one-line error when it failed), or the
+    last one `containing` a text."""
     try:
         lines = path.read_text(errors="replace").splitlines()
     except OSError:
         return None
     told = (line.strip() for line in reversed(lines))
-    return next((line for line in told if line not in ("", "READY")), None)
+    return next((line for line in told if line not in ("", "READY") and containing in line), None)
 
 
 def wait_ready(
