@@ -32,6 +32,20 @@ ROBOT_CYCLE_HZ = 250.0
 Gain = float | Vec3
 
 
+class NetFtSourceConfig(FileModel):
+    """An arm's F/T sensor read as an ATI Net F/T box over RDT (instead of EGM's measuredForce).
+    The sensor frame is the flange (tool0), as for the EGM source."""
+
+    kind: Literal["netft"] = "netft"
+    host: str = "127.0.0.1"
+    port: int = Field(default=49152, ge=1, le=65535)
+    counts_per_force: float = Field(default=1.0e6, gt=0.0)  # the box's cfgcpf
+    counts_per_torque: float = Field(default=1.0e6, gt=0.0)  # cfgcpt
+    rate_hz: float = Field(default=1000.0, ge=0.0)  # the box's output rate (0: unknown)
+    use: Literal["newest", "mean"] = "newest"  # or the mean of the samples since the last cycle
+    max_age: float = Field(default=0.05, gt=0.0)  # s: an older newest sample is stale
+
+
 class ControllerConfig(FileModel):
     """The outer force/motion loop (paper eq. 22–24). Gains in SI: m/N and m/(N·s).
 
@@ -48,6 +62,8 @@ class ControllerConfig(FileModel):
     speed_feedforward: bool = True
     wrench_cutoff_hz: float = Field(default=30.0, gt=0.0)
     zenoh_endpoints: tuple[str, ...] = ()
+    # Per arm: where its force comes from; an arm not named here uses EGM's measuredForce.
+    force_sources: dict[str, NetFtSourceConfig] = Field(default_factory=dict)
 
     @field_validator("outer_rate_hz")
     @classmethod
@@ -163,6 +179,10 @@ class SafetyConfig(FileModel):
     # Setpoints (task profiles, set-force) stay this far below max_force.
     setpoint_margin: float = Field(default=5.0, ge=0.0)  # N
     max_force_noise: float = Field(default=0.5, gt=0.0)  # N std at rest before the descent
+    # Two arms holding an object: the grasp force is kept between a slip limit (from friction
+    # and the object's weight: m g / (2 μ) and a margin) and a crush limit; outside ⇒ fault.
+    min_grasp_force: float = Field(default=0.0, ge=0.0)  # N
+    max_grasp_force: float = Field(default=60.0, gt=0.0)  # N
     max_correction: float = Field(default=0.005, gt=0.0)  # m, |x_f| (anti-windup bound)
     max_reference_step: float = Field(default=0.002, gt=0.0)  # m per outer step
     max_reference_speed: float = Field(default=0.1, gt=0.0)  # m/s
@@ -196,6 +216,14 @@ class ExperimentConfig(FileModel):
     safety: SafetyConfig = SafetyConfig()
     source: Path = Path(".")
     text: str = ""
+
+    @model_validator(mode="after")
+    def _force_sources_name_arms(self) -> ExperimentConfig:
+        names = {arm.name for arm in self.cell.arms}
+        unknown = sorted(set(self.controller.force_sources) - names)
+        if unknown:
+            raise ValueError(f"controller.force_sources: {unknown} are not arms of the cell")
+        return self
 
     @model_validator(mode="after")
     def _task_fits_the_cell(self) -> ExperimentConfig:
@@ -266,8 +294,12 @@ def check_cooperative_task(
     names = [arm.name for arm in cell.arms]
     if any(arm not in names for arm in task.arms) or task.arms[0] == task.arms[1]:
         raise ValueError(f"task.arms {list(task.arms)} must be two of the cell's arms {names}")
+    if cell.object is None:
+        raise ValueError("cell.object is required: a cooperative task holds an object")
     high = safety.max_force - safety.setpoint_margin
-    schedule = ForceSchedule([stage.grasp_force for stage in task.stages])
+    schedule = ForceSchedule(
+        [stage.grasp_force.model_copy(update={"start": stage.start}) for stage in task.stages]
+    )
     times = np.linspace(0.0, task.duration, max(2, int(task.duration * 100) + 1))
     forces = np.array([schedule(float(t))[0] for t in times])
     if forces.max() > high or forces.min() < 0.0:

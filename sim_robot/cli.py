@@ -12,10 +12,16 @@ import argparse
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from forceplan import __version__
 from forceplan.service import flags
 from forceplan.service.errors import OneLineParser, UserError, guard
+
+if TYPE_CHECKING:  # heavy (pinocchio): imported when the sim runs, not for --help
+    from forceplan.sim_robot.cell import Cell
+    from forceplan.sim_robot.netft_server import NetFtServer
+    from forceplan.sim_robot.transport import RobotTransport
 
 PROG = "forceplan sim"
 TRANSPORTS = ("egm", "zenoh")  # sim_robot/transport.py's registry
@@ -76,8 +82,7 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=level, stream=sys.stderr, force=True)
     from forceplan.sim_robot.cell import Cell
     from forceplan.sim_robot.config import load_config
-    from forceplan.sim_robot.runner import Stopper
-    from forceplan.sim_robot.runner import run as run_cell
+    from forceplan.sim_robot.netft_server import NetFtServer
     from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
 
     cfg, urdf = load_config(args.config)
@@ -88,10 +93,25 @@ def run(args: argparse.Namespace) -> int:
     else:
         sensors = [Endpoint(cfg.sim.sensor_host, a.egm_port) for a in cfg.cell.arms]
     cell = Cell(cfg, str(urdf), seed=args.seed)
+    boxes = NetFtServer(cell, seed=args.seed)  # the arms' Net F/T boxes, if any enabled
     try:
         transport = open_transport(args.transport, cfg, sensors)
     except TransportError as exc:
+        boxes.close()
         raise UserError(str(exc)) from exc
+    except OSError:
+        boxes.close()
+        raise
+    return _serve(args, cell, transport, boxes)
+
+
+def _serve(
+    args: argparse.Namespace, cell: Cell, transport: RobotTransport, boxes: NetFtServer
+) -> int:
+    from forceplan.sim_robot.runner import Stopper
+    from forceplan.sim_robot.runner import run as run_cell
+
+    cfg = cell.cfg
     stopper = Stopper()
     try:
         mode = "lockstep" if args.lockstep else "real time"
@@ -101,16 +121,22 @@ def run(args: argparse.Namespace) -> int:
             f" cycle {cfg.sim.cycle_ms} ms,"
             f" physics {cfg.sim.physics_hz} Hz, {mode}, seed {seed}, transport {args.transport}"
         )
-        for line in transport.describe():
+        for line in [*transport.describe(), *boxes.describe()]:
             print(f"sim_robot: {line}")
         print("READY", flush=True)
         stats = run_cell(
-            cell, transport, lockstep=args.lockstep, duration_s=args.duration, stopper=stopper
+            cell,
+            transport,
+            lockstep=args.lockstep,
+            duration_s=args.duration,
+            stopper=stopper,
+            on_cycle=boxes.after_cycle if boxes.boxes else None,
         )
     finally:
         stopper.close()
-        drops = dict(transport.drops)
+        drops = dict(transport.drops + boxes.drops)
         transport.close()
+        boxes.close()
     rej = {a.name: a.motion.rejected for a in cell.arms if a.motion.rejected}
     print(
         f"sim_robot: stopped after {stats.cycles} cycles ({cell.t:.3f} s simulated,"
