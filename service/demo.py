@@ -120,8 +120,11 @@ def _show(progress: Progress, bar: TaskID, line: str) -> dict[str, Any] | None:
         return None
     arms = message.get("progress", {})
     duration = float(message.get("duration", 1.0))
+    shown = next(task.completed for task in progress.tasks if task.id == bar)
     for name, arm in arms.items():
-        done = min(float(arm["task_t"]) / duration, 1.0)  # 100 % only once it ended well
+        # How far the task got: it never goes back (a retract or fault resets the task
+        # clock), and reaches 100 % only once the task has ended well.
+        done = max(shown, min(float(arm["task_t"]) / duration, 1.0))
         status = f"{name}: {arm['state']}, t={arm['t']:.1f} s, F={arm['force']:.2f} N"
         progress.update(bar, completed=done, status=status)
     return dict(arms)

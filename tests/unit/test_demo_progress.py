@@ -33,7 +33,8 @@ def test_the_bar_ends_at_100_percent_with_the_final_state() -> None:
 
 def test_a_fault_does_not_fill_the_bar() -> None:
     progress, bar = _bar()
-    last = _show(progress, bar, _line("retract", 12.0))
+    _show(progress, bar, _line("track", 12.0))
+    last = _show(progress, bar, _line("retract", 0.0))  # the task clock was reset
     assert last is not None
     _show_end(progress, bar, last, 1)
     assert progress.tasks[0].completed == 12.0 / 60.0
