@@ -63,7 +63,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
             transport=options.transport,
             seed=options.seed,
             daemon_args=debug,
-            sim_args=debug,
+            sim_args=("--truth", str(out_dir), *debug),  # the sim's ground truth beside the run
             daemon_env={LOCK_FD_ENV: str(run_dir.fd)},
             pass_fds=(run_dir.fd,),
         ) as cell:
@@ -84,6 +84,7 @@ def run_demo(options: DemoOptions, console: Console | None = None) -> int:
             return code or 1
     print_report(result, console)
     console.print(f"recording: {out_dir / 'run.mcap'}; logs: {out_dir}/daemon.log, sim.log")
+    console.print(f"the sim's ground truth (never read by the service): {out_dir}/sim_truth.*")
     return code
 
 

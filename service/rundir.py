@@ -24,7 +24,7 @@ LOCK_NAME = ".forceplan.lock"
 LOCK_FD_ENV = "FORCEPLAN_RUN_LOCK_FD"
 RECORDING = "run.mcap"
 # Files a run writes; only these are removed with a run that never started.
-RUN_FILES = (RECORDING, "daemon.log", "sim.log", LOCK_NAME)
+RUN_FILES = (RECORDING, "daemon.log", "sim.log", "sim_truth.npz", "sim_truth.json", LOCK_NAME)
 FILLED_BY = (RECORDING, "metrics.json")
 
 

@@ -1,9 +1,12 @@
-"""`forceplan sim CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]`.
+"""`forceplan sim CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]
+[--truth DIR] [--ideal-world]`.
 
 Serves the cell of an experiment file as a simulated closed ABB controller. Prints what it
 serves and where, then one line `READY` once its sockets are up; exits 0 on SIGINT/SIGTERM or
 after `--duration` simulated seconds. `--sensor` overrides the sensor address of the first arm;
-arm i then uses PORT + i. Also runnable alone: `python -m forceplan.sim_robot CONFIG`.
+arm i then uses PORT + i. `--truth DIR`: write the ground truth (sim_robot/truth_log.py) there
+on the way out. `--ideal-world`: the world as `[cell]` draws it, whatever `[sim.truth]` says.
+Also runnable alone: `python -m forceplan.sim_robot CONFIG`.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ if TYPE_CHECKING:  # heavy (pinocchio): imported when the sim runs, not for --he
     from forceplan.sim_robot.cell import Cell
     from forceplan.sim_robot.netft_server import NetFtServer
     from forceplan.sim_robot.transport import RobotTransport
+    from forceplan.sim_robot.truth_log import TruthRecorder
 
 PROG = "forceplan sim"
 TRANSPORTS = ("egm", "zenoh")  # sim_robot/transport.py's registry
@@ -68,6 +72,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="robot-side transport (default egm)",
     )
     p.add_argument(
+        "--truth",
+        type=flags.folder,
+        metavar="DIR",
+        help="folder for the sim's ground-truth files, written on the way out",
+    )
+    p.add_argument(
+        "--ideal-world",
+        action="store_true",
+        help="the world as [cell] draws it: no [sim.truth] errors and no EGM dead time",
+    )
+    p.add_argument(
         "--log-level",
         type=str.upper,
         choices=LOG_LEVELS,
@@ -84,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
     from forceplan.sim_robot.config import load_config
     from forceplan.sim_robot.netft_server import NetFtServer
     from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
+    from forceplan.sim_robot.truth_log import TruthRecorder
 
     cfg, urdf = load_config(args.config)
     _warn_if_daemon_part_broken(args.config)
@@ -92,7 +108,9 @@ def run(args: argparse.Namespace) -> int:
         sensors = [Endpoint(host, port + i) for i in range(len(cfg.cell.arms))]
     else:
         sensors = [Endpoint(cfg.sim.sensor_host, a.egm_port) for a in cfg.cell.arms]
-    cell = Cell(cfg, str(urdf), seed=args.seed)
+    cell = Cell(cfg, str(urdf), seed=args.seed, ideal=args.ideal_world)
+    recorder = TruthRecorder(cell) if args.truth is not None else None
+    cell.recorder = recorder
     boxes = NetFtServer(cell, seed=args.seed)  # the arms' Net F/T boxes, if any enabled
     try:
         transport = open_transport(args.transport, cfg, sensors)
@@ -102,11 +120,15 @@ def run(args: argparse.Namespace) -> int:
     except OSError:
         boxes.close()
         raise
-    return _serve(args, cell, transport, boxes)
+    return _serve(args, cell, transport, boxes, recorder)
 
 
 def _serve(
-    args: argparse.Namespace, cell: Cell, transport: RobotTransport, boxes: NetFtServer
+    args: argparse.Namespace,
+    cell: Cell,
+    transport: RobotTransport,
+    boxes: NetFtServer,
+    recorder: TruthRecorder | None,
 ) -> int:
     from forceplan.sim_robot.runner import Stopper
     from forceplan.sim_robot.runner import run as run_cell
@@ -116,10 +138,12 @@ def _serve(
     try:
         mode = "lockstep" if args.lockstep else "real time"
         seed = cfg.sim.seed if args.seed is None else args.seed
+        world = "ideal world" if not cell.truth.enabled else "real world ([sim.truth])"
         print(
             f"sim_robot: cell {cfg.cell.name}, {len(cell.arms)} arm(s),"
             f" cycle {cfg.sim.cycle_ms} ms,"
-            f" physics {cfg.sim.physics_hz} Hz, {mode}, seed {seed}, transport {args.transport}"
+            f" physics {cfg.sim.physics_hz} Hz, {mode}, seed {seed}, transport {args.transport},"
+            f" {world}, EGM dead time {cell.truth.egm_dead_time_s * 1e3:.0f} ms"
         )
         for line in [*transport.describe(), *boxes.describe()]:
             print(f"sim_robot: {line}")
@@ -137,6 +161,9 @@ def _serve(
         drops = dict(transport.drops + boxes.drops)
         transport.close()
         boxes.close()
+        if recorder is not None and args.truth is not None:
+            recorder.save(args.truth, cell)
+            print(f"sim_robot: ground truth in {args.truth}", flush=True)
     rej = {a.name: a.motion.rejected for a in cell.arms if a.motion.rejected}
     print(
         f"sim_robot: stopped after {stats.cycles} cycles ({cell.t:.3f} s simulated,"
