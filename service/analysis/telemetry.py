@@ -14,29 +14,24 @@ completes the file. Recordings can be split into complete segments (``Recorder.r
 Cycles are ROS 1 messages with a ros1msg schema; events and /meta are JSON with a JSON schema:
 the ``mcap`` CLI, Foxglove and the rosbags library read the files without forceplan. The
 reader also reads the JSON cycle records of older recordings (non-finite floats were written
-as null there and read back as NaN), and an unfinished file up to its last complete chunk.
+as null there and read back as NaN), and a file cut short by a crash (`analysis/reading.py`)
+up to its first damaged record.
 """
 
 from __future__ import annotations
 
-import json
-import math
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import make_reader
 from numpy.typing import NDArray
 
-from forceplan.service.analysis.cycle_codec import CYCLE_MESSAGE_ENCODING, decode_cycle
 from forceplan.service.analysis.recorder import Recorder
 from forceplan.service.analysis.recording_writer import segment_path
 from forceplan.service.analysis.records import (
-    EVENTS_TOPIC,
-    META_TOPIC,
     VECTOR_FIELDS,
     CycleRecord,
     Event,
@@ -133,70 +128,23 @@ class Recording:
     cycles: dict[str, CycleTable]
     events: list[Event]
     complete: bool  # the file had its summary (closed cleanly)
+    damage: str | None = None  # where and why reading stopped early (a crash cut the file)
 
 
 def _dict_get(row: Any, name: str) -> Any:
     return row.get(name)
 
 
-def _messages(stream: Any) -> tuple[Iterator[tuple[Any, Any, Any]], bool]:
-    """(schema, channel, message) in log-time order, and whether the file is complete. An
-    unfinished file (no summary: its writer was killed) is read in file order up to its last
-    complete record."""
-    reader = make_reader(stream)
-    try:
-        summary = reader.get_summary()
-    except (McapError, ValueError, EOFError):
-        summary = None
-    if summary is not None:
-        return reader.iter_messages(log_time_order=True), True
-    stream.seek(0)
-    return _until_cut(NonSeekingReader(stream).iter_messages(log_time_order=False)), False
-
-
-def _until_cut(messages: Iterator[tuple[Any, Any, Any]]) -> Iterator[tuple[Any, Any, Any]]:
-    try:
-        yield from messages
-    except (McapError, ValueError, EOFError):  # the cut at the end of an unfinished file
-        return
-
-
-def _event(data: bytes) -> Event:
-    d = json.loads(data)
-    t = d.get("t")
-    return Event(
-        t=math.nan if t is None else float(t),
-        arm=str(d.get("arm", "")),
-        kind=str(d.get("kind", "")),
-        detail=str(d.get("detail", "")),
-    )
+def build_table(arm: str, rows: Sequence[dict[str, Any]]) -> CycleTable:
+    """A table from decoded cycle messages (JSON maps) of one arm."""
+    return _build_table(arm, rows, _dict_get)
 
 
 def read_recording(path: Path) -> Recording:
-    """Read one forceplan MCAP file (one segment of a rotated recording)."""
-    meta: dict[str, Any] = {}
-    rows: dict[str, list[dict[str, Any]]] = {}
-    events: list[Event] = []
-    with open(path, "rb") as stream:
-        messages, complete = _messages(stream)
-        for _schema, channel, message in messages:
-            topic: str = channel.topic
-            if topic == META_TOPIC:
-                meta = json.loads(message.data)
-            elif topic == EVENTS_TOPIC:
-                events.append(_event(message.data))
-            elif topic.endswith("/cycle"):
-                if channel.message_encoding == CYCLE_MESSAGE_ENCODING:
-                    d = decode_cycle(message.data)
-                else:  # JSON, as recordings before the binary records
-                    d = json.loads(message.data)
-                rows.setdefault(str(d.get("arm", topic[1:-6])), []).append(d)
-    if not complete:
-        events.sort(key=lambda e: e.t)
-        for r in rows.values():
-            r.sort(key=lambda d: d.get("t") or 0.0)
-    cycles = {arm: _build_table(arm, r, _dict_get) for arm, r in rows.items()}
-    return Recording(meta=meta, cycles=cycles, events=events, complete=complete)
+    """Read a forceplan MCAP file, also one cut short by a crash (`analysis/reading.py`)."""
+    from forceplan.service.analysis.reading import read_recording as read
+
+    return read(path)
 
 
 def recording_segments(first: Path) -> list[Path]:

@@ -96,9 +96,8 @@ def test_state_round_trip_with_numpy() -> None:
 
 
 def test_one_command_table_drives_dispatch_and_the_cli() -> None:
-    import argparse
-
     from forceplan.adapters.zenoh.schemas import COMMAND_TABLE, decode_reply
+    from forceplan.service.errors import OneLineParser
     from forceplan.service.remote.cli_zenoh import add_subcommands
     from forceplan.service.remote.control_api import ControlApi
     from forceplan.service.remote.remote import dispatch
@@ -124,11 +123,11 @@ def test_one_command_table_drives_dispatch_and_the_cli() -> None:
         assert reply["ok"], reply
         assert calls[-1] == (command.method, fields)
         assert hasattr(ControlApi, command.method)
-    parser = argparse.ArgumentParser()
+    parser = OneLineParser()
     add_subcommands(parser.add_subparsers(dest="sub"))
     client = parser.parse_args(["client", "set-force", "12.5"])
     assert client.command.name == "set_force" and client.newtons == 12.5
     for command in COMMAND_TABLE:
         argv = ["client", command.cli_name]
-        argv += {"set_force": ["3"], "load_task": ["x.toml"]}.get(command.name, [])
+        argv += {"set_force": ["3"], "load_task": [__file__]}.get(command.name, [])
         assert parser.parse_args(argv).command is command
