@@ -185,8 +185,9 @@ def _add_demo(sub: Subparsers, common: OneLineParser) -> None:
         "experiment",
         nargs="?",
         default="exp1",
-        choices=["exp1"],
-        help="the built-in experiment (exp1: the paper's circle on a rigid plane)",
+        choices=["exp1", "exp2", "exp3"],
+        help="the built-in experiment (exp1: the paper's circle on a rigid plane; exp2: two "
+        "arms insert a part; exp3: two arms hold a basketball)",
     )
     demo.add_argument(
         "--fast",

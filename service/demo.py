@@ -27,7 +27,11 @@ from forceplan.service.preflight import check_cell_file
 from forceplan.service.processes import last_log_line, running_cell
 from forceplan.service.rundir import LOCK_FD_ENV, claim_run_dir
 
-EXPERIMENTS = {"exp1": CONFIGS / "exp1_rigid_circle.toml"}
+EXPERIMENTS = {
+    "exp1": CONFIGS / "exp1_rigid_circle.toml",
+    "exp2": CONFIGS / "exp2_cooperative_insertion.toml",
+    "exp3": CONFIGS / "exp3_basketball.toml",
+}
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
+from forceplan.service.analysis.cooperative_metrics import COOPERATIVE_INDEXES
 from forceplan.service.analysis.coverage import Coverage, coverage
 from forceplan.service.analysis.metrics import (
     PAPER_TABLE1,
@@ -116,6 +117,9 @@ def report(mcap_path: Path, out_dir: Path | None = None) -> ReportResult:
     out.mkdir(parents=True, exist_ok=True)
     if experiment == "exp1":
         indexes, plots, cover = _exp1(rec, arm, mcap_path, out, extra)
+    elif experiment in COOPERATIVE_INDEXES:
+        indexes = _cooperative(rec, experiment, mcap_path, extra)
+        arm = "object"
     else:
         notes.append(f"no index definition for {experiment!r} yet")
     doc = metrics_json(experiment, rate if rate is not None else math.nan, indexes, **extra)
@@ -127,6 +131,26 @@ def report(mcap_path: Path, out_dir: Path | None = None) -> ReportResult:
     metrics_path.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     paper = PAPER_TABLE1.get(experiment, [])
     return ReportResult(experiment, arm, rate, indexes, paper, metrics_path, plots, notes, cover)
+
+
+def _cooperative(
+    rec: Recording, experiment: str, mcap_path: Path, extra: dict[str, Any]
+) -> list[Index]:
+    """Experiments 2 and 3: the object's indexes (`analysis/cooperative_metrics.py`)."""
+    table = rec.cycles.get("object")
+    if table is None or len(table) == 0:
+        raise UserError(
+            f"{mcap_path}: no object cycles recorded",
+            "the two pads never closed on the object during this run",
+        )
+    try:
+        indexes = COOPERATIVE_INDEXES[experiment](table)
+    except (ValueError, KeyError) as exc:  # the task did not reach a stage
+        raise UserError(f"{mcap_path}: nothing to score: {exc}") from None
+    extra["arm"] = "object"
+    extra["samples_held"] = len(table)
+    extra["task_time_s"] = float(np.nanmax(table.extra["tau"]))
+    return indexes
 
 
 def _exp1(
