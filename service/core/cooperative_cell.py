@@ -93,6 +93,9 @@ class Grasp:
     rotation_0: FloatArray  # the object's frame at the grasp
 
 
+# long: ~500 lines, over the 250 of service/'s rule. The phases (approach per pad, the held
+# object, release) share the grasp's state; they are to become phase objects as the surface
+# task's are (service/core/phases.py) — not done in this step, noted in issue 11.
 class CooperativeCell:
     """The cell controller of a cooperative task (same face as `CellController`)."""
 

@@ -300,6 +300,8 @@ def _model_in_world(model: pin.Model, tool_id: int, base: pin.SE3, tcp: pin.SE3)
     return int(model.addFrame(frame))
 
 
+# long: 335 lines, over the 250 of service/'s rule: FK, Jacobian, the closed-form and the
+# iterative IK share one pinocchio model and its data (issue 12's OPW solver was added here).
 class ArmKinematics:
     """Kinematics of one arm in the cell: FK, TCP Jacobian, manipulability and IK.
 
