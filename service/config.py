@@ -8,6 +8,7 @@ file raises `ConfigError` naming the file and the field, on one line.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -24,7 +25,7 @@ from forceplan.adapters.cellfile import (
 )
 from forceplan.adapters.cellfile import ConfigError as ConfigError
 from forceplan.service.cooperative_config import CooperativeTaskConfig
-from forceplan.service.profiles import ForceProfile
+from forceplan.service.profiles import ForceProfile, in_time_order
 
 ROBOT_CYCLE_HZ = 250.0
 
@@ -167,11 +168,8 @@ class TaskConfig(FileModel):
 
     @field_validator("trajectory", "force")
     @classmethod
-    def _ordered(cls, stages: list[Any]) -> list[Any]:
-        starts = [stage.start for stage in stages]
-        if starts != sorted(starts) or starts[0] != 0.0:
-            raise ValueError(f"stages must start at 0 and be in time order, got starts {starts}")
-        return stages
+    def _ordered(cls, stages: list[Any]) -> Sequence[Any]:
+        return in_time_order(stages)
 
 
 class SafetyConfig(FileModel):

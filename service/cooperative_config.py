@@ -12,12 +12,13 @@ F_rxd = −4 − 16 (t − t_2)/40 N).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
 from forceplan.adapters.cellfile import FileModel, Vec3
-from forceplan.service.profiles import ForceProfile
+from forceplan.service.profiles import ForceProfile, in_time_order
 
 Axis = Literal["x", "y", "z"]
 AXES: dict[str, int] = {"x": 0, "y": 1, "z": 2}
@@ -114,8 +115,5 @@ class CooperativeTaskConfig(FileModel):
 
     @field_validator("stages")
     @classmethod
-    def _ordered(cls, stages: list[Any]) -> list[Any]:
-        starts = [stage.start for stage in stages]
-        if starts != sorted(starts) or starts[0] != 0.0:
-            raise ValueError(f"stages must start at 0 and be in time order, got starts {starts}")
-        return stages
+    def _ordered(cls, stages: list[Any]) -> Sequence[Any]:
+        return in_time_order(stages)

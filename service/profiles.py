@@ -6,7 +6,8 @@ Shared by the surface task (`service.config`) and the cooperative task
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from collections.abc import Sequence
+from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
@@ -39,3 +40,11 @@ class RampForce(FileModel):
 
 
 ForceProfile = Annotated[ConstantForce | ExponentialForce | RampForce, Field(discriminator="kind")]
+
+
+def in_time_order(stages: Sequence[Any]) -> Sequence[Any]:
+    """Staged profiles or primitives start at 0 and in time order (a pydantic validator)."""
+    starts = [stage.start for stage in stages]
+    if starts != sorted(starts) or starts[0] != 0.0:
+        raise ValueError(f"stages must start at 0 and be in time order, got starts {starts}")
+    return stages

@@ -15,7 +15,6 @@ are (a retract would drop the object) and the cell faults until an operator's `s
 from __future__ import annotations
 
 import logging
-import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -35,7 +34,13 @@ from forceplan.service.core.cooperative import (
     relative_in_absolute,
     relative_wrench,
 )
-from forceplan.service.core.cycle import ArmStep, CommandRefused, StepRecord
+from forceplan.service.core.cycle import (
+    ArmStep,
+    CommandRefused,
+    StepRecord,
+    check_setpoint,
+    check_startable,
+)
 from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.object_path import ObjectPath, ObjectSample
 from forceplan.service.core.robot import FloatArray, RobotMode, RobotState
@@ -155,12 +160,7 @@ class CooperativeCell:
         self._fault("robot feedback lost (watchdog)", None)
 
     def start(self) -> None:
-        for name, arm in self.arms.items():
-            if arm.state is State.FAULT:
-                reason = arm.supervisor.fault_reason
-                raise CommandRefused(f"{name} is faulted ({reason}); stop to acknowledge first")
-            if arm.state not in (State.IDLE, State.DONE):
-                raise CommandRefused(f"{name} is busy ({arm.state})")
+        check_startable(self.arms)
         self._start_requested = True
 
     def stop(self) -> None:
@@ -188,13 +188,7 @@ class CooperativeCell:
             arm.parts.sensing.request_tare()
 
     def set_force(self, newtons: float) -> None:
-        low, high = self.config.force_setpoint_range
-        if not math.isfinite(newtons) or not low < newtons <= high:
-            raise CommandRefused(
-                f"force setpoint must be above the {low:g} N contact threshold and at most "
-                f"{high:g} N (the {self.config.safety.max_force:g} N limit less its "
-                f"{self.config.safety.setpoint_margin:g} N margin), got {newtons:g} N"
-            )
+        check_setpoint(self.config, newtons)
         self.grasp_forces.override = newtons
 
     # -- the step -----------------------------------------------------------------------------

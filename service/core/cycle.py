@@ -14,6 +14,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.phases import Holding, Retract, SurfaceTask
 from forceplan.service.core.robot import ArmTarget, FloatArray, RobotMode, RobotState
 from forceplan.service.core.sensing import ArmState
-from forceplan.service.core.supervisor import IN_CONTACT, State
+from forceplan.service.core.supervisor import IN_CONTACT, State, Supervisor
 
 log = logging.getLogger("forceplan.cycle")
 
@@ -275,12 +276,7 @@ class CellController:
     # -- commands: each is checked first and changes nothing when refused ---------------------
 
     def start(self) -> None:
-        for name, arm in self.arms.items():
-            if arm.state is State.FAULT:
-                reason = arm.supervisor.fault_reason
-                raise CommandRefused(f"{name} is faulted ({reason}); stop to acknowledge first")
-            if arm.state not in (State.IDLE, State.DONE):
-                raise CommandRefused(f"{name} is busy ({arm.state})")
+        check_startable(self.arms)
         for arm in self.arms.values():
             arm.request_start()
 
@@ -311,12 +307,35 @@ class CellController:
             arm.sensing.request_tare()
 
     def set_force(self, newtons: float) -> None:
-        low, high = self.config.force_setpoint_range
-        if not math.isfinite(newtons) or not low < newtons <= high:
-            raise CommandRefused(
-                f"force setpoint must be above the {low:g} N contact threshold and at most "
-                f"{high:g} N (the {self.config.safety.max_force:g} N limit less its "
-                f"{self.config.safety.setpoint_margin:g} N margin), got {newtons:g} N"
-            )
+        check_setpoint(self.config, newtons)
         for arm in self.arms.values():
             arm.task.forces.override = newtons
+
+
+def check_startable(arms: Mapping[str, ArmLike]) -> None:
+    """`start` is refused while an arm is faulted (acknowledge with `stop`) or busy."""
+    for name, arm in arms.items():
+        if arm.state is State.FAULT:
+            reason = arm.supervisor.fault_reason
+            raise CommandRefused(f"{name} is faulted ({reason}); stop to acknowledge first")
+        if arm.state not in (State.IDLE, State.DONE):
+            raise CommandRefused(f"{name} is busy ({arm.state})")
+
+
+def check_setpoint(config: ExperimentConfig, newtons: float) -> None:
+    """A force setpoint must push (above the contact threshold) and stay the margin below
+    the force limit."""
+    low, high = config.force_setpoint_range
+    if not math.isfinite(newtons) or not low < newtons <= high:
+        raise CommandRefused(
+            f"force setpoint must be above the {low:g} N contact threshold and at most "
+            f"{high:g} N (the {config.safety.max_force:g} N limit less its "
+            f"{config.safety.setpoint_margin:g} N margin), got {newtons:g} N"
+        )
+
+
+class ArmLike(Protocol):
+    @property
+    def state(self) -> State: ...
+    @property
+    def supervisor(self) -> Supervisor: ...
