@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -29,6 +30,7 @@ from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
+from forceplan.service.runtime.rt import RealtimeOptions, prepare
 
 log = logging.getLogger("forceplan.daemon")
 
@@ -148,6 +150,7 @@ class Daemon:
                 await force.open()
             with Recorder(self.recording_path, meta=meta) as recorder, self._remote(loop):
                 self._recorder = recorder
+                prepare(RealtimeOptions.from_environ(os.environ))  # GC frozen, RT if granted
                 self._announce_ready()
                 await self._loop(recorder)
         finally:
