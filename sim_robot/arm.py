@@ -105,21 +105,7 @@ class Arm:
             state=kx,
             dead_time_s=truth.egm_dead_time_s,
         )
-        kp, ki, kd = self.servo.gains
-        for running in (True, False):
-            self.kernel.maps[running] = build_map(
-                alpha=self.motion.alpha,
-                k=sim.motion.gain_k * sim.motion.pos_corr_gain,
-                dt=self.dt,
-                kp=kp,
-                ki=ki,
-                kd=kd,
-                vmax=self.plant.vmax,
-                lower=self.plant.lower,
-                upper=self.plant.upper,
-                umax=self.servo.v_max,
-                running=running,
-            )
+        _kernel_maps(self.kernel, self.motion, self.servo, self.plant, sim)
         self.use_kernel = True  # False: always the per-module path (tests compare both)
         self.supervisor = Supervisor(
             sim.supervision, self.plant.lower, self.plant.upper, self.plant.vmax
@@ -127,15 +113,11 @@ class Arm:
         self.contact = true_plane(cell, sim, truth, self.base_true)
         self.sensor = FtSensor(sim.ft, self.dt, rng)
         tool = cell.tool
-        r_tcp = rpy_to_matrix(tool.tcp_rpy)
-        self._tcp_xyz = np.array(tool.tcp_xyz)
-        self._z_tool_local = r_tcp[:, 2].copy()
-        self._grav_b = self._rb.T @ GRAVITY
-        self._mass = tool.mass
-        self._com = np.array(tool.com_xyz)
         # tool weight in tool0: f = R0ᵀ m g = R_tcp (R_tcpframeᵀ m g); moment = com × f
-        self._gw = np.vstack([np.eye(3), _skew(self._com)]) @ r_tcp
-        self._mg = self._mass * self._grav_b
+        self._gw = np.vstack([np.eye(3), _skew(np.array(tool.com_xyz))]) @ rpy_to_matrix(
+            tool.tcp_rpy
+        )
+        self._mg = tool.mass * (self._rb.T @ GRAVITY)  # in the (true) base frame
         self._zero = np.zeros(6)
         self.tau_ext = np.zeros(6)
         self.contact_force = np.zeros(3)  # on the tool, base frame
@@ -309,6 +291,27 @@ class Arm:
         pin.forwardKinematics(m, d, self.plant.q)
         out: pin.SE3 = self.base_true * pin.updateFramePlacement(m, d, self.fid_tcp)
         return out
+
+
+def _kernel_maps(
+    kernel: ControllerKernel, motion: MotionLayer, servo: JointServo, plant: Plant, sim: SimConfig
+) -> None:
+    """The motion layer + PID as one affine map per session state (kernel.py)."""
+    kp, ki, kd = servo.gains
+    for running in (True, False):
+        kernel.maps[running] = build_map(
+            alpha=motion.alpha,
+            k=sim.motion.gain_k * sim.motion.pos_corr_gain,
+            dt=plant.dt,
+            kp=kp,
+            ki=ki,
+            kd=kd,
+            vmax=plant.vmax,
+            lower=plant.lower,
+            upper=plant.upper,
+            umax=servo.v_max,
+            running=running,
+        )
 
 
 def _skew(a: F64) -> F64:

@@ -7,6 +7,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -156,7 +157,12 @@ def test_pose_targets_with_speed_feedforward_track_as_well(tmp_path: Path) -> No
     table = read_recording(tmp_path / "run" / "run.mcap").cycles["rob1"]
     e, e_fz = exp1_indexes(table)
     assert float(np.ptp(table.t[table.state == "track"])) > 14.0
-    assert e.rmse < 0.5  # mm
+    # e is measured against the drawn plane; the sim's real one ([sim.truth]) is this far off
+    surface = load_experiment(config).cell.surface
+    assert surface is not None
+    moved = tomllib.loads(text)["sim"]["truth"]["surface_error"]["xyz"]
+    offset = abs(float(np.array(surface.normal) @ np.array(moved)))
+    assert e.rmse < 0.5 + offset  # mm
     assert e_fz.rmse < 0.5  # N
 
 
