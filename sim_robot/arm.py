@@ -78,7 +78,11 @@ class Arm:
         self._pad_buf = np.zeros((3, 4))
         self._wrench = np.zeros(6)  # force, moment about tool0 (base frame)
         self._base_is_origin = bool(np.array_equal(self._rb, np.eye(3)))
-        model = build_model(urdf, cell.tool, self._rb)
+        tool = cell.tool
+        if sim.tool_truth is not None:  # hook (issue 13): the real tool is not the nominal one
+            tool = tool.model_copy(update=sim.tool_truth.model_dump(exclude_none=True))
+        self.tool = tool
+        model = build_model(urdf, tool, self._rb)
         self.model = model
         self.plant = Plant(model, self.drive, self.dt, np.array(sim_arm.initial_joints))
         self.kernel = ControllerKernel()
@@ -112,7 +116,6 @@ class Arm:
         )
         self.contact = true_plane(cell, sim, truth, self.base_true)
         self.sensor = FtSensor(sim.ft, self.dt, rng)
-        tool = cell.tool
         # tool weight in tool0: f = R0ᵀ m g = R_tcp (R_tcpframeᵀ m g); moment = com × f
         self._gw = np.vstack([np.eye(3), _skew(np.array(tool.com_xyz))]) @ rpy_to_matrix(
             tool.tcp_rpy
@@ -265,7 +268,7 @@ class Arm:
         to_frame = self._base_to_frame
         pin.forwardKinematics(m, d, q)
         tcp_b = pin.updateFramePlacement(m, d, self.fid_tcp)
-        weight = self._gw @ (tcp_b.rotation.T @ self._mg)  # tool weight seen by the sensor
+        weight = self._weight(tcp_b.rotation)
         tcp = to_frame * tcp_b
         pin.forwardKinematics(m, d, q_sp)
         plan = to_frame * pin.updateFramePlacement(m, d, self.fid_tcp)
@@ -284,6 +287,24 @@ class Arm:
             collision=self.collision,
             converged=conv,
         )
+
+    def _weight(self, r_base_tcp: F64) -> F64:
+        """The tool's weight as the sensor sees it (tool0 frame), TCP orientation given."""
+        out: F64 = self._gw @ (r_base_tcp.T @ self._mg)
+        return out
+
+    def tool_weight(self) -> F64:
+        """The tool's weight seen by the sensor at the current pose (tool0 frame)."""
+        m, d = self.model, self.plant.data
+        pin.forwardKinematics(m, d, self.plant.q)
+        return self._weight(pin.updateFramePlacement(m, d, self.fid_tcp).rotation)
+
+    def r_world_tool0(self) -> F64:
+        """The flange's (sensor's) orientation in the world, now."""
+        m, d = self.model, self.plant.data
+        pin.forwardKinematics(m, d, self.plant.q)
+        r: F64 = self.base.rotation @ pin.updateFramePlacement(m, d, self.fid0).rotation
+        return r
 
     def tcp_world(self) -> pin.SE3:
         """The TCP where it really is (true base), in the cell frame."""

@@ -18,6 +18,7 @@ from pathlib import Path
 from forceplan.adapters.cellfile import ConfigError
 from forceplan.sim_robot.cell import Cell
 from forceplan.sim_robot.config import load_config
+from forceplan.sim_robot.netft_server import NetFtServer
 from forceplan.sim_robot.runner import Stopper, run
 from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
 from forceplan.sim_robot.truth_log import TruthRecorder
@@ -64,8 +65,14 @@ def main(argv: list[str] | None = None) -> int:
     recorder = TruthRecorder(cell) if args.truth is not None else None
     cell.recorder = recorder
     try:
+        boxes = NetFtServer(cell, seed=args.seed)  # the arms' Net F/T boxes, if any enabled
+    except (ConfigError, OSError) as exc:
+        print(f"sim_robot: {exc}", file=sys.stderr)
+        return 2
+    try:
         transport = open_transport(args.transport, cfg, sensors)
     except (TransportError, OSError) as exc:
+        boxes.close()
         print(f"sim_robot: {exc}", file=sys.stderr)
         return 2
     stopper = Stopper()
@@ -79,16 +86,22 @@ def main(argv: list[str] | None = None) -> int:
             f" physics {cfg.sim.physics_hz} Hz, {mode}, seed {seed}, transport {args.transport},"
             f" {world}, EGM dead time {cell.truth.egm_dead_time_s * 1e3:.0f} ms"
         )
-        for line in transport.describe():
+        for line in [*transport.describe(), *boxes.describe()]:
             print(f"sim_robot: {line}")
         print("READY", flush=True)
         stats = run(
-            cell, transport, lockstep=args.lockstep, duration_s=args.duration, stopper=stopper
+            cell,
+            transport,
+            lockstep=args.lockstep,
+            duration_s=args.duration,
+            stopper=stopper,
+            on_cycle=boxes.after_cycle if boxes.boxes else None,
         )
     finally:
         stopper.close()
-        drops = dict(transport.drops)
+        drops = dict(transport.drops + boxes.drops)
         transport.close()
+        boxes.close()
         if recorder is not None and args.truth is not None:
             recorder.save(args.truth, cell)
             print(f"sim_robot: ground truth in {args.truth}", flush=True)

@@ -22,6 +22,7 @@ from forceplan.adapters.cellfile import (
     read_text,
     validate,
 )
+from forceplan.sim_robot.netft_config import NetFtArmConfig, ToolTruthConfig
 from forceplan.sim_robot.world_config import ObjectPhysics, TruthConfig
 
 # ------------------------------------------------------------------------------------ [sim]
@@ -98,6 +99,10 @@ class SimConfig(FileModel):
     contact: ContactConfig = Field(default_factory=ContactConfig)
     supervision: SupervisionConfig = Field(default_factory=SupervisionConfig)
     arms: tuple[SimArmConfig, ...] = Field(min_length=1)
+    # ---- hook (issue 13): the sim's Net F/T boxes per arm name, and the tool it really
+    # carries; both optional, models in sim_robot/netft_config.py.
+    netft: dict[str, NetFtArmConfig] = Field(default_factory=dict)
+    tool_truth: ToolTruthConfig | None = None
     # hooks for the two-arm world and the real cell's errors (sim_robot/world_config.py)
     object: ObjectPhysics | None = None  # physics of [cell.object]; None: the defaults
     truth: TruthConfig | None = None  # None: no geometric errors, the EGM dead time on
