@@ -19,58 +19,77 @@ from __future__ import annotations
 
 import json
 import math
+from array import array
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from forceplan.sim_robot.cell import Cell
+from forceplan.sim_robot.vec import ZERO
 
 
 class TruthRecorder:
+    """Columns of floats, one row per cycle, kept as flat `array('d')` buffers (8 bytes a
+    number: a 190 s run of experiment 2 is ≈ 25 MB, not the ≈ 100 MB of Python tuples)."""
+
     def __init__(self, cell: Cell) -> None:
-        self.cols: dict[str, list[Any]] = {}
+        self.cols: dict[str, array[float]] = {}
+        self.shapes: dict[str, tuple[int, ...]] = {}
+        self.kinds: dict[str, type] = {}
         self.names = [a.name for a in cell.arms]
 
-    def _put(self, name: str, value: Any) -> None:
-        self.cols.setdefault(name, []).append(value)
+    def _put(self, name: str, values: Iterable[float], shape: tuple[int, ...], kind: type) -> None:
+        col = self.cols.get(name)
+        if col is None:
+            col = self.cols[name] = array("d")
+            self.shapes[name], self.kinds[name] = shape, kind
+        col.extend(values)
 
     def record(self, cell: Cell) -> None:
         put = self._put
-        put("t", cell.t)
-        put(
-            "arm_force",
-            [tuple((a.base_true.rotation @ a.contact_force).tolist()) for a in cell.arms],
-        )
-        put("arm_motors_on", [a.motors_on for a in cell.arms])
+        arms = cell.arms
+        n_arms = len(arms)
+        put("t", (cell.t,), (), float)
+        for a in arms:
+            put("arm_force", (a.base_true.rotation @ a.contact_force).tolist(), (n_arms, 3), float)
+        put("arm_motors_on", (float(a.motors_on) for a in arms), (n_arms,), bool)
         world = cell.world
         if world is None:
             return
-        body, pw = world.body, world.last
-        n = world.pads.n
-        put("object_p", body.p)
-        put("object_quat", tuple(body.quaternion.tolist()))
-        put("object_v", body.v)
-        put("object_w", body.w)
-        zero = [(0.0, 0.0, 0.0)] * n
-        put("pad_force", zero if pw is None else pw.force)
-        put("pad_moment", zero if pw is None else pw.moment)
-        put("pad_normal_force", [0.0] * n if pw is None else pw.normal_force)
-        put("pad_contact", [False] * n if pw is None else pw.active)
-        put("pad_slip", [world.pads.slip(i) for i in range(n)])
-        put("pad_twist", list(world.pads.twist))
-        put("holder_force", 0.0 if world.holder is None else world.holder.normal_force)
-        put("floor_force", world.floor.normal_force)
+        body, pw, pads = world.body, world.last, world.pads
+        n = pads.n
+        put("object_p", body.p, (3,), float)
+        put("object_quat", body.quaternion.tolist(), (4,), float)
+        put("object_v", body.v, (3,), float)
+        put("object_w", body.w, (3,), float)
+        for i in range(n):
+            touching = pw is not None and pw.active[i]
+            put("pad_force", pw.force[i] if pw is not None else ZERO, (n, 3), float)
+            put("pad_moment", pw.moment[i] if pw is not None else ZERO, (n, 3), float)
+            put("pad_normal_force", (pw.normal_force[i] if pw is not None else 0.0,), (n,), float)
+            put("pad_contact", (float(touching),), (n,), bool)
+            put("pad_slip", (pads.slip(i),), (n,), float)
+            put("pad_twist", (pads.twist[i],), (n,), float)
+        holder = 0.0 if world.holder is None else world.holder.normal_force
+        put("holder_force", (holder,), (), float)
+        put("floor_force", (world.floor.normal_force,), (), float)
         fx = world.fixture
-        put("insertion_depth", math.nan if fx is None else max(fx.depth, -1.0))
-        put("fixture_phase", -1 if fx is None else fx.phase)
-        put("fixture_force", 0.0 if fx is None else fx.axial_force)
-        put("lifted", world.lifted)
-        put("dropped", world.dropped)
+        put("insertion_depth", (math.nan if fx is None else max(fx.depth, -1.0),), (), float)
+        put("fixture_phase", (-1.0 if fx is None else float(fx.phase),), (), int)
+        put("fixture_force", (0.0 if fx is None else fx.axial_force,), (), float)
+        put("lifted", (float(world.lifted),), (), bool)
+        put("dropped", (float(world.dropped),), (), bool)
 
     def arrays(self) -> dict[str, Any]:
-        """Column name → numpy array (Any: numpy's stubs type savez's keywords as its flags)."""
-        return {k: np.asarray(v) for k, v in self.cols.items()}
+        """Column name → numpy array, one row per cycle (Any: numpy's stubs type savez's
+        keywords as its flags)."""
+        out: dict[str, Any] = {}
+        for name, col in self.cols.items():
+            flat = np.frombuffer(col, dtype=np.float64)
+            out[name] = flat.reshape(-1, *self.shapes[name]).astype(self.kinds[name])
+        return out
 
     def save(self, folder: Path, cell: Cell) -> dict[str, Any]:
         folder.mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,7 @@ from forceplan.sim_robot.fixture import BOTTOM, SLIDING, STOP, SlotFixture
 from forceplan.sim_robot.motion import SimpleCommand
 from forceplan.sim_robot.pads import PadContacts, PadFrame
 from forceplan.sim_robot.scenarios import EXP1, EXP2, EXP3, grasp_targets, make_cell
+from forceplan.sim_robot.truth_log import TruthRecorder
 from forceplan.sim_robot.vec import Vec
 from forceplan.sim_robot.world_config import BallPhysics, FixturePhysics, PadConfig
 
@@ -284,3 +285,26 @@ def test_the_pads_keep_the_papers_exp2_exp3_gains_stable_at_25_hz(path: Path) ->
     a, b = kp * kf, ki * kf * period
     assert abs(1.0 - b / (1.0 + a)) < 1.0
     assert a < 1.0 and 2.0 * a + b < 2.0
+
+
+def test_the_ground_truth_record_and_summary(tmp_path: Path) -> None:
+    """One row per cycle, per pad and per arm; the summary's three promised keys, with null
+    for an insertion where there is no fixed part."""
+    for path, fixture in ((EXP2, True), (EXP3, False), (EXP1, None)):
+        cell = make_cell(path=path)
+        recorder = TruthRecorder(cell)
+        cell.recorder = recorder
+        for _ in range(25):
+            cell.step_cycle()
+        summary = recorder.save(tmp_path / path.stem, cell)
+        with np.load(tmp_path / path.stem / "sim_truth.npz") as data:
+            assert data["t"].shape == (25,)
+            assert data["arm_force"].shape == (25, len(cell.arms), 3)
+            if cell.world is not None:
+                assert data["pad_force"].shape == (25, 2, 3)
+                assert data["pad_contact"].dtype == np.bool_
+        assert summary["object_dropped"] is False and summary["max_slip_m"] == 0.0
+        if fixture is None:
+            assert summary["insertion_complete"] is None and summary["object"] is None
+        else:
+            assert (summary["insertion_complete"] is None) == (not fixture)
