@@ -161,8 +161,8 @@ def test_pose_targets_with_speed_feedforward_track_as_well(tmp_path: Path) -> No
     surface = load_experiment(config).cell.surface
     assert surface is not None
     moved = tomllib.loads(text)["sim"]["truth"]["surface_error"]["xyz"]
-    offset = abs(float(np.array(surface.normal) @ np.array(moved)))
-    assert e.rmse < 0.5 + offset  # mm
+    offset_mm = 1e3 * abs(float(np.array(surface.normal) @ np.array(moved)))
+    assert e.rmse < 0.5 + offset_mm  # mm
     assert e_fz.rmse < 0.5  # N
 
 
