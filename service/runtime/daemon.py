@@ -234,10 +234,10 @@ class Daemon:
             latency = time.perf_counter() - min(arrivals, default=received)
             for name, step in steps.items():
                 recorder.write_cycle(_record(name, step.record, latency))
-            for name, record in self.cell.object_records().items():
-                recorder.write_cycle(_record(name, record, latency))
                 for listener in self.listeners:
                     listener(name, step.record)
+            for name, record in self.cell.object_records().items():
+                recorder.write_cycle(_record(name, record, latency))
             self._record_transitions(recorder)
             if self.options.progress_json and received - last_progress > PROGRESS_PERIOD_S:
                 last_progress = received
