@@ -23,6 +23,7 @@ from forceplan.adapters.cellfile import (
     validate,
 )
 from forceplan.sim_robot.netft_config import NetFtArmConfig, ToolTruthConfig
+from forceplan.sim_robot.world_config import ObjectPhysics, TruthConfig
 
 # ------------------------------------------------------------------------------------ [sim]
 
@@ -102,6 +103,9 @@ class SimConfig(FileModel):
     # carries; both optional, models in sim_robot/netft_config.py.
     netft: dict[str, NetFtArmConfig] = Field(default_factory=dict)
     tool_truth: ToolTruthConfig | None = None
+    # hooks for the two-arm world and the real cell's errors (sim_robot/world_config.py)
+    object: ObjectPhysics | None = None  # physics of [cell.object]; None: the defaults
+    truth: TruthConfig | None = None  # None: no geometric errors, the EGM dead time on
 
     @field_validator("cycle_ms")
     @classmethod
