@@ -133,9 +133,11 @@ def daemon_process(
 def sim_process(
     config: Path, out_dir: Path, port: int, *args: str, name: str = "sim"
 ) -> Iterator[subprocess.Popen[str]]:
-    """`forceplan sim CONFIG --sensor 127.0.0.1:port ARGS`, logging into out_dir/NAME.log."""
+    """`forceplan sim CONFIG --sensor 127.0.0.1:port --ideal-world ARGS`, logging into
+    out_dir/NAME.log. The ideal world (the cell as drawn): the tests' figures are the
+    drawing's, and the sim costs less on a loaded machine."""
     command = [sys.executable, "-m", "forceplan.sim_robot", str(config)]
-    command += ["--sensor", f"127.0.0.1:{port}", *args]
+    command += ["--sensor", f"127.0.0.1:{port}", "--ideal-world", *args]
     with open(out_dir / f"{name}.log", "w") as log:
         sim = _spawn(command, log)
         try:

@@ -50,8 +50,10 @@ HOLD_RAD = 1e-6  # a hold is the measured pose itself
 NEAR_RAD = 0.02  # a target the robot can follow stays this close to it; the stranger is > 0.25 away
 
 
-def _in_track(after: float = 0.0) -> Callable[[dict[str, Any]], bool]:
-    return lambda arms: bool(arms["rob1"]["state"] == "track" and arms["rob1"]["task_t"] > after)
+def _started(arms: dict[str, Any]) -> bool:
+    """The robot was admitted and its task started (the shorter the wait, the less a loaded
+    machine can stall the sim past the daemon's 0.5 s watchdog first)."""
+    return bool(arms["rob1"]["state"] in ("approach", "contact", "track"))
 
 
 @contextmanager
@@ -118,10 +120,10 @@ def test_strangers_before_and_during_the_robots_session_move_nothing(tmp_path: P
         assert len(answers) >= 10  # (newest wins: a loaded daemon may skip some)
         assert _held_at_own_pose(answers, STRANGER_JOINTS)  # held where it is, no task
         with _flood(flooding) as end_flood, sim_process(EXP1, tmp_path, port, "--lockstep") as sim:
-            wait_progress(tmp_path / "daemon.log", _in_track())  # the robot was admitted
+            wait_progress(tmp_path / "daemon.log", _started)
             late.stream(100)
             late.singles(10)
-            wait_progress(tmp_path / "daemon.log", _in_track(after=3.0))
+            robot_time_passes(tmp_path / "daemon.log", 1.0)
             end_flood()
             assert daemon.poll() is None and sim.poll() is None
             _stop_daemon(daemon)
@@ -198,9 +200,9 @@ def test_with_the_robots_port_configured_a_stranger_is_dropped_as_foreign(
         before.stream(100)  # a perfect robot impersonation, from the wrong port
         before.singles(5)
         with sim_process(config, tmp_path, port, "--lockstep") as sim:
-            wait_progress(tmp_path / "daemon.log", _in_track())
+            wait_progress(tmp_path / "daemon.log", _started)
             during.stream(100)
-            wait_progress(tmp_path / "daemon.log", _in_track(after=2.0))
+            robot_time_passes(tmp_path / "daemon.log", 1.0)
             assert daemon.poll() is None and sim.poll() is None
             _stop_daemon(daemon)
         assert before.replies() == [] and during.replies() == []

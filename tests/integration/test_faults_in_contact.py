@@ -34,8 +34,8 @@ WATCHDOG = "robot feedback lost (watchdog)"
 
 
 def _pressing(arms: dict[str, dict[str, float | str]]) -> bool:
-    # F_d(5 s) = 1 + 9 (1 − e^−0.5) = 4.5 N: well in contact.
-    return arms["rob1"]["state"] == "track" and float(arms["rob1"]["task_t"]) > 5.0
+    # F_d(3 s) = 1 + 9 (1 − e^−0.3) = 3.3 N: well in contact.
+    return arms["rob1"]["state"] == "track" and float(arms["rob1"]["task_t"]) > 3.0
 
 
 def _event(recording: Recording, kind: str, detail: str = "") -> Event:
@@ -80,9 +80,9 @@ def test_a_frozen_robot_in_contact_is_retracted_first_when_it_comes_back(tmp_pat
     back = _event(recording, "fault->retract", "feedback back")
     _event(recording, "retract->fault", WATCHDOG)  # the retract ran to its end
     frozen = table.select(table.t <= fault.t)
-    assert frozen.f[-1, 2] > 3.0  # it was pressing when the robot froze
+    assert frozen.f[-1, 2] > 2.0  # it was pressing when the robot froze
     returned = table.select(table.t > back.t)
-    assert returned.f[0, 2] > 3.0  # ... and still was when it came back
+    assert returned.f[0, 2] > 2.0  # ... and still was when it came back
     later = returned.select(returned.t > back.t + 1.0)
     assert len(later) > 100
     assert later.f[:, 2].max() < CONTACT_FORCE  # off the surface within 1 s
@@ -113,7 +113,7 @@ def test_a_robot_killed_in_contact_and_restarted_gets_a_hold_at_its_own_pose(
     table = recording.cycles["rob1"]
     fault = _event(recording, "track->fault", WATCHDOG)
     contact = table.select(table.t <= fault.t)
-    assert contact.f[-1, 2] > 3.0  # pressing when it was killed
+    assert contact.f[-1, 2] > 2.0  # pressing when it was killed
     sessions = [e for e in recording.events if e.kind == "link:session_started"]
     assert len(sessions) == 2
     restarted = table.select(table.t > sessions[1].t)

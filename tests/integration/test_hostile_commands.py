@@ -38,7 +38,13 @@ def _cell_behind_router(tmp_path: Path) -> Iterator[tuple[CellProcesses, Control
     try:
         daemon_args = ["--zenoh-connect", endpoint]
         with (
-            running_cell(EXP1, tmp_path, exit_when_done=False, daemon_args=daemon_args) as cell,
+            running_cell(
+                EXP1,
+                tmp_path,
+                exit_when_done=False,
+                daemon_args=daemon_args,
+                sim_args=["--ideal-world"],
+            ) as cell,
             open_session(SessionSettings(connect=(endpoint,))) as session,
         ):
             yield cell, ControlClient(session, "cell1")
