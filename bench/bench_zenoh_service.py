@@ -77,10 +77,10 @@ class RecordingApi:
         self._record("set_force", newtons)
         self.force_desired = newtons
 
-    def load_task(self, toml_text: str) -> None:
+    def load_task(self, toml: str) -> None:
         if self.state not in ("idle", "done"):
             raise CommandRejected(f"cannot load a task while {self.state}")
-        self._record("load_task", len(toml_text))
+        self._record("load_task", len(toml))
 
 
 async def serve(args: argparse.Namespace) -> dict[str, Any]:

@@ -102,6 +102,26 @@ def test_usrpwd_observer_watches_but_cannot_command(secured: str) -> None:
     assert last_json(out)["calls"] == [["start_task", None]]
 
 
+def test_loading_a_task_and_starting_it_are_separate_rights(secured: str) -> None:
+    daemon = _daemon(
+        secured, "--user", "forceplan-daemon", "--password", PASSWORDS["forceplan-daemon"]
+    )
+    try:
+        with open_session(_login(secured, "planner")) as planner:
+            client = ControlClient(planner, "cell1")
+            assert client.call("load_task", {"toml": "[task]"}, timeout=2.0)["ok"] is True
+            for name in ("start", "stop", "tare"):
+                assert client.call(name, timeout=1.0)["code"] == "no_reply", name
+        with open_session(_login(secured, "operator")) as operator:
+            client = ControlClient(operator, "cell1")
+            refused = client.call("load_task", {"toml": "[task]"}, timeout=1.0)
+            assert refused["code"] == "no_reply"
+            assert client.call("start", timeout=2.0)["ok"] is True
+    finally:
+        out = stop(daemon)
+    assert last_json(out)["calls"] == [["load_task", 6], ["start_task", None]]
+
+
 def test_usrpwd_without_or_with_wrong_credentials_gets_no_session(secured: str) -> None:
     daemon = _daemon(
         secured, "--user", "forceplan-daemon", "--password", PASSWORDS["forceplan-daemon"]

@@ -19,6 +19,7 @@ DEPLOY_ROUTER = ROOT / "deploy" / "zenoh-router.json5"
 PASSWORDS = {
     "operator": "op-test-pw",
     "observer": "ob-test-pw",
+    "planner": "pl-test-pw",
     "forceplan-daemon": "daemon-test-pw",
     "forceplan-robot": "robot-test-pw",
 }

@@ -131,3 +131,18 @@ def test_one_command_table_drives_dispatch_and_the_cli() -> None:
         argv = ["client", command.cli_name]
         argv += {"set_force": ["3"], "load_task": [__file__]}.get(command.name, [])
         assert parser.parse_args(argv).command is command
+
+
+def test_each_commands_fields_are_its_methods_keywords() -> None:
+    """dispatch calls `method(**request)`: the names must match on both sides, for the
+    ControlApi and for every implementation of it."""
+    import inspect
+
+    from forceplan.adapters.zenoh.schemas import COMMAND_TABLE
+    from forceplan.service.remote.control_api import ControlApi
+    from forceplan.service.runtime.control import CellControl
+
+    for api in (ControlApi, CellControl):
+        for command in COMMAND_TABLE:
+            fields = dict.fromkeys(command.request.model_fields, 1)
+            inspect.signature(getattr(api, command.method)).bind(None, **fields)
