@@ -20,8 +20,15 @@ consecutive records means the box's sampling is stuck (problem "frozen"), a back
 (``stats["ft_backward"]``) a reboot. It is also the box's clock: sample ``k`` was taken at
 ``k / sample_rate_hz`` box seconds, so ``now - k / rate`` is constant while delivery is timely;
 its running minimum (allowed to creep up by ``drift`` s/s) is the fastest delivery seen, and
-the excess over it is the newest sample's lateness (problem "delayed"). A repeat (stuck
-sampling) or a reboot breaks that relation: the minimum starts again after one.
+the excess over it, at the first take that sees a record, is that record's lateness (problem
+"delayed"). A repeat (stuck sampling) or a reboot breaks that relation: the minimum starts
+again after one. A stream that stops is not late but stale: its newest record keeps the
+lateness it came with, and its age grows.
+
+Two clocks: ``now`` stamps the datagrams (the host's). Given ``ref_time`` (the robot's time),
+:meth:`take` judges the sample on that clock: the lateness against the box's clock, and the
+age since the first take that saw the newest record (so, to one take period). In lockstep the
+box follows simulated time and the wall clock does not: a slowed sim must not look stale.
 
 Malformed datagrams never raise: they are dropped and counted by the codec's reason.
 """
@@ -63,6 +70,11 @@ class SessionConfig:
     sample_count: int = 0  # 0: stream until stopped
     sample_rate_hz: float = 1000.0  # the box's ft_sequence rate; 0: no lateness estimate
     silence_s: float = 0.1  # no record this long (and no request): send the start again
+    # The thresholds fit a daemon whose force watchdog allows 50 ms (safety.force_timeout):
+    # it takes age + lateness as the sample's age, so a sample 50 ms late is as old as a
+    # stale one. A stream is stale when it is silent that long; a timely box's records
+    # arrive within 8 ms (4 ms cycles, 8 per datagram), so 30 ms late is "delayed" with the
+    # budget to spare, and names the problem before the watchdog trips on the age.
     max_age_s: float = 0.05  # newest sample received longer ago: problem "stale"
     max_lateness_s: float = 0.03  # newest sample behind the box's clock by more: "delayed"
     frozen_records: int = 5  # ft_sequence unchanged over this many records: "frozen"
@@ -88,8 +100,9 @@ class WrenchSample:
     """The newest sample at a :meth:`NetFtSession.take`, SI (N, N·m), sensor frame.
 
     ``mean`` averages the ``count`` records accepted since the previous take (``count == 0``:
-    nothing new, ``mean`` is the newest). ``age_s``: time since the newest record arrived;
-    ``lateness_s``: how far it is behind the box's clock (0 when not estimated).
+    nothing new, ``mean`` is the newest). ``age_s``: time since the newest record arrived
+    (with ``ref_time``: on that clock, since the first take that saw it); ``lateness_s``: how
+    far it was behind the box's clock when first taken (0 when not estimated).
     ``problem`` is None for a healthy sample, else a short reason ("stale: ...", "status
     0x...", "frozen: ...", "delayed: ...").
     """
@@ -134,6 +147,8 @@ class NetFtSession:
         self._n = 0
         self._floor: float | None = None  # fastest delivery seen: min of now - box time
         self._floor_at = 0.0
+        self._late = 0.0  # the newest record's lateness, at the first take that saw it
+        self._seen_ref = 0.0  # ref_time of that take
 
     # ------------------------------------------------------------------------ requests
     def start(self, now: float) -> bytes:
@@ -259,8 +274,12 @@ class NetFtSession:
         mean = self._sum / count if count else self._newest_w.copy()
         self._sum = np.zeros(6)
         self._n = 0
-        age = now - self._newest_at
-        lateness = self._lateness(now if ref_time is None else ref_time)
+        ref = now if ref_time is None else ref_time
+        if count:  # a new newest record: its lateness now, its age from now on the ref clock
+            self._late = self._lateness(ref)
+            self._seen_ref = ref
+        age = now - self._newest_at if ref_time is None else max(0.0, ref - self._seen_ref)
+        lateness = self._late
         return WrenchSample(
             wrench=self._newest_w.copy(),
             mean=mean,

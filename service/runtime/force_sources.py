@@ -10,11 +10,15 @@ force watchdog faults the arm with it.
 from __future__ import annotations
 
 import asyncio
+import logging
+from collections import Counter
 from dataclasses import replace
 
 from forceplan.adapters.netft import Calibration, NetFtSource, SessionConfig
 from forceplan.service.config import NetFtSourceConfig
 from forceplan.service.core.robot import RobotState
+
+log = logging.getLogger("forceplan.force_sources")
 
 LOSSES = ("rdt_lost", "ft_skipped", "ft_repeats", "ft_backward", "bad_status", "stream_restarts")
 
@@ -23,6 +27,8 @@ class NetFtForce:
     def __init__(self, config: NetFtSourceConfig) -> None:
         self.config = config
         self._source: NetFtSource | None = None
+        self.unhealthy: Counter[str] = Counter()  # robot cycles without a wrench, by problem
+        self._problem: str | None = None  # the kind of problem in the previous cycle
 
     @property
     def name(self) -> str:
@@ -44,16 +50,32 @@ class NetFtForce:
 
     def apply(self, state: RobotState) -> RobotState:
         """`state` with this sensor's wrench (sensor frame) and its age, or with no wrench and
-        the sensor's problem."""
+        the sensor's problem.
+
+        The sample is judged on the robot's clock (`ref_time`), the force watchdog's clock,
+        and its age is the information's: since it arrived plus how late it came, so a
+        sample that arrives on time but was taken 50 ms ago is as old as a stale one."""
         if self._source is None:
-            return replace(state, wrench=None, wrench_problem="netft: not open")
+            return self._unhealthy(state, "not open", "closed")
         sample = self._source.sample(asyncio.get_running_loop().time(), ref_time=state.t)
         if sample is None:
-            return replace(state, wrench=None, wrench_problem="netft: no sample yet")
-        if not sample.healthy:
-            return replace(state, wrench=None, wrench_problem=f"netft: {sample.problem}")
+            return self._unhealthy(state, "no sample yet", "silent")
+        if sample.problem is not None:
+            return self._unhealthy(state, sample.problem)
+        if self._problem is not None:
+            log.info("%s: healthy again", self.name)
+            self._problem = None
         wrench = sample.mean if self.config.use == "mean" else sample.wrench
-        return replace(state, wrench=wrench, wrench_age=sample.age_s, wrench_problem=None)
+        age = sample.age_s + sample.lateness_s
+        return replace(state, wrench=wrench, wrench_age=age, wrench_problem=None)
+
+    def _unhealthy(self, state: RobotState, problem: str, kind: str = "") -> RobotState:
+        kind = kind or problem.split(":")[0].split(" ")[0]  # stale, status, frozen, delayed
+        self.unhealthy[kind] += 1
+        if kind != self._problem:  # each change once in the log, not every cycle
+            log.warning("%s: %s", self.name, problem)
+            self._problem = kind
+        return replace(state, wrench=None, wrench_problem=f"netft: {problem}")
 
     def drops(self) -> dict[str, int]:
         """Samples lost or refused, by reason (the stream's own counts of what went wrong)."""
@@ -62,4 +84,5 @@ class NetFtForce:
         stats = self._source.stats
         losses = {k: stats.get(k, 0) for k in LOSSES}
         losses.update(self._source.drops)
+        losses.update({f"{kind}_cycles": n for kind, n in self.unhealthy.items()})
         return {f"netft_{k}": int(v) for k, v in losses.items() if v}

@@ -126,6 +126,36 @@ def test_ref_time_is_the_clock_for_lateness() -> None:
         assert smp is not None and smp.lateness_s < 1e-9
 
 
+def test_a_stopped_stream_is_stale_not_late() -> None:
+    s = session(sample_rate_hz=1000.0, max_age_s=0.05, max_lateness_s=0.03)
+    for k in range(1, 101):
+        s.receive_datagram(rec(k), 0.001 * k)
+        s.take(0.001 * k)
+    problems = []
+    for k in range(101, 200):  # nothing arrives any more
+        smp = s.take(0.001 * k)
+        assert smp is not None and smp.lateness_s < 1e-9  # as late as it came
+        problems.append(smp.problem)
+    assert problems[40] is None  # 41 ms without a record: not yet stale
+    assert all(p is not None and p.startswith("stale") for p in problems[55:]), problems
+
+
+def test_with_ref_time_the_age_is_on_the_ref_clock() -> None:
+    """Lockstep under load: the wall clock runs ten times faster than the robot's; a stream
+    that follows the robot's clock is healthy, one that stops is stale in robot time."""
+    s = session(sample_rate_hz=1000.0, max_age_s=0.05)
+    for k in range(1, 101):  # 4 records per 4 ms robot cycle, 40 ms of wall per cycle
+        s.receive_datagram(rec(k), 0.01 * k)
+        if k % 4 == 0:
+            smp = s.take(0.01 * k, ref_time=0.001 * k)
+            assert smp is not None
+            assert smp.healthy and smp.age_s == 0.0, smp.problem
+    smp = s.take(1.5, ref_time=0.140)  # the robot went on 40 ms, nothing new
+    assert smp is not None and smp.healthy and smp.age_s == pytest.approx(0.040)
+    smp = s.take(1.9, ref_time=0.160)
+    assert smp is not None and smp.problem is not None and smp.problem.startswith("stale")
+
+
 def test_restart_request_after_silence_only() -> None:
     s = NetFtSession(SessionConfig(silence_s=0.1))
     assert s.get_timer() is None and s.poll(10.0) is None  # not started
