@@ -82,6 +82,11 @@ class RecordingApi:
             raise CommandRejected(f"cannot load a task while {self.state}")
         self._record("load_task", len(toml_text))
 
+    def identify_load(self, tilt: float | None = None) -> None:
+        if self.state not in ("idle", "done"):
+            raise CommandRejected(f"cannot identify the load while {self.state}")
+        self._record("identify_load", tilt)
+
 
 async def serve(args: argparse.Namespace) -> dict[str, Any]:
     loop = asyncio.get_running_loop()

@@ -43,6 +43,19 @@ class SetForce(_Request):
         return value
 
 
+class IdentifyLoad(_Request):
+    tilt: float | None = Field(
+        default=None, description="tilt of the orientations, rad (default 0.611 = 35°)"
+    )
+
+    @field_validator("tilt")
+    @classmethod
+    def _finite(cls, value: float | None) -> float | None:
+        if value is not None and not math.isfinite(value):
+            raise ValueError("must be finite")
+        return value
+
+
 class LoadTask(_Request):
     toml: str = Field(min_length=1, description="experiment-file text (TOML)")
 
@@ -73,6 +86,12 @@ COMMAND_TABLE: Final[tuple[Command, ...]] = (
     Command("tare", Empty, "tare", "zero the force sensor (refused in contact)"),
     Command("set_force", SetForce, "set_force", "override the desired normal force, N"),
     Command("load_task", LoadTask, "load_task", "load an experiment file's [task] (no start)"),
+    Command(
+        "identify_load",
+        IdentifyLoad,
+        "identify_load",
+        "identify the tool's mass, centre of mass and sensor bias (idle or done)",
+    ),
 )
 COMMANDS_BY_NAME: Final[dict[str, Command]] = {c.name: c for c in COMMAND_TABLE}
 REQUESTS: Final[dict[str, type[_Request]]] = {c.name: c.request for c in COMMAND_TABLE}
@@ -140,7 +159,7 @@ class StateSnapshot(TypedDict, total=False):
     """
 
     t: float  # robot time of the control step, s
-    state: str  # idle | approach | contact | track | retract | done | fault (| paused)
+    state: str  # idle | approach | contact | track | retract | done | fault | identify (| paused)
     task: str  # loaded task name
     outer: bool  # this step ran the outer (force) loop
     force: list[float]  # measured force F_e, N (task frame; 3 or 6 values, N·m after 3)

@@ -36,6 +36,7 @@ from forceplan.service.core.cooperative import (
     relative_wrench,
 )
 from forceplan.service.core.cycle import ArmStep, CommandRefused, StepRecord
+from forceplan.service.core.identify import LoadIdentResult
 from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.object_path import ObjectPath, ObjectSample
 from forceplan.service.core.robot import FloatArray, RobotMode, RobotState
@@ -185,6 +186,19 @@ class CooperativeCell:
                 f"{self.config.safety.setpoint_margin:g} N margin), got {newtons:g} N"
             )
         self.grasp_forces.override = newtons
+
+    def identify_load(self, tilt: float | None = None) -> None:
+        raise CommandRefused(
+            "load identification turns each tool alone in free space: run it with a surface "
+            "task loaded (the identified load stays when a cooperative task is loaded)"
+        )
+
+    def take_load_results(self) -> list[LoadIdentResult]:
+        return []
+
+    def use_load(self, result: LoadIdentResult) -> None:
+        if result.arm in self.arms:
+            self.arms[result.arm].parts.sensing.wrench.use_load(result.fit.tool, result.fit.bias)
 
     # -- the step -----------------------------------------------------------------------------
 

@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from forceplan.service.config import ExperimentConfig
+from forceplan.service.core import identify
 from forceplan.service.core.arm import make_arm_parts
+from forceplan.service.core.identify import LoadIdentResult
 from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.phases import Holding, Retract, SurfaceTask
 from forceplan.service.core.robot import ArmTarget, FloatArray, RobotMode, RobotState
@@ -93,11 +95,15 @@ class ArmCycle:
         self._nominal = (np.zeros(3), np.zeros(3))
         self._start_requested = config.task.autostart
         self._stop_requested = False
+        self._identify_tilt: float | None = None  # load identification requested (rad)
 
     # -- requests (validated by CellController) ------------------------------------------------
 
     def request_start(self) -> None:
         self._start_requested = True
+
+    def request_identify(self, tilt: float) -> None:
+        self._identify_tilt = tilt
 
     def request_stop(self) -> None:
         self._stop_requested = True
@@ -202,11 +208,18 @@ class ArmCycle:
         state = self.supervisor.state
         if self._stop_requested:
             self._stop_requested = self._start_requested = False
+            self._identify_tilt = None
             if state in IN_CONTACT:
                 self.task.retract(s, State.DONE, "stop requested")
             elif state in (State.IDLE, State.DONE):
                 self.task.enter(Holding(State.DONE), "stop requested", s.t)
+            elif state is State.IDENTIFY:  # in free space: hold; nothing identified or changed
+                self.actuator.hold(s)
+                self.task.enter(Holding(State.DONE), "stop requested: identification dropped", s.t)
             # A retract in progress finishes first; a fault stays until acknowledged.
+        elif self._identify_tilt is not None and state in (State.IDLE, State.DONE):
+            tilt, self._identify_tilt = self._identify_tilt, None
+            self.task.identify(s, tilt)
         elif self._start_requested and state in (State.IDLE, State.DONE):
             self._start_requested = False
             self.task.start(s)
@@ -292,6 +305,38 @@ class CellController:
                 raise CommandRefused(f"{name} may be in contact ({arm.state}): not taring")
         for arm in self.arms.values():
             arm.sensing.request_tare()
+
+    def identify_load(self, tilt: float | None = None) -> None:
+        """Load identification on every arm, from rest in free space (`tilt` rad, default
+        `identify.DEFAULT_TILT`); refused unless every arm is idle or done."""
+        tilt = identify.DEFAULT_TILT if tilt is None else tilt
+        low, high = identify.MIN_TILT, identify.MAX_TILT
+        if not math.isfinite(tilt) or not low <= tilt <= high:
+            raise CommandRefused(
+                f"tilt must be between {low:.3f} and {high:.3f} rad (10° to 60°: less does not "
+                f"excite the load, more leaves the reach), got {tilt:g}"
+            )
+        for name, arm in self.arms.items():
+            if arm.state is State.FAULT:
+                reason = arm.supervisor.fault_reason
+                raise CommandRefused(f"{name} is faulted ({reason}); stop to acknowledge first")
+            if arm.state not in (State.IDLE, State.DONE):
+                raise CommandRefused(f"{name} is {arm.state}: identify the load when idle or done")
+        for arm in self.arms.values():
+            arm.request_identify(tilt)
+
+    def take_load_results(self) -> list[LoadIdentResult]:
+        """Loads identified since the last call."""
+        results = [result for arm in self.arms.values() for result in arm.task.new_loads]
+        for arm in self.arms.values():
+            arm.task.new_loads = []
+        return results
+
+    def use_load(self, result: LoadIdentResult) -> None:
+        """Carry an identified load over (a freshly built cell after load_task)."""
+        arm = self.arms[result.arm]
+        arm.sensing.wrench.use_load(result.fit.tool, result.fit.bias)
+        arm.task.load = result
 
     def set_force(self, newtons: float) -> None:
         low, high = self.config.force_setpoint_range

@@ -4,7 +4,8 @@ A phase turns the arm's state into a `Reference` at the outer rate (`outer`) and
 every robot cycle for an event (`every_cycle`, e.g. the moment of contact). It changes phase
 with `task.enter(...)`, which also moves the supervisor's state, so every transition is
 logged and recorded with its reason. The approach is three phases (transfer, settle, descend)
-that all report `State.APPROACH`.
+that all report `State.APPROACH`; load identification is two (turn, read) that report
+`State.IDENTIFY`, from a resting arm and back to it.
 """
 
 from __future__ import annotations
@@ -16,8 +17,11 @@ import numpy as np
 import pinocchio as pin
 
 from forceplan.service.config import ExperimentConfig
+from forceplan.service.core import identify
 from forceplan.service.core.actuation import ArmActuator, Reference
+from forceplan.service.core.identify import IdentifyPlan, LoadIdentResult
 from forceplan.service.core.law import ForceLaw
+from forceplan.service.core.load_ident import LoadIdentError
 from forceplan.service.core.robot import FloatArray
 from forceplan.service.core.sensing import ArmSensing, ArmState
 from forceplan.service.core.supervisor import IN_CONTACT, State, Supervisor
@@ -224,6 +228,79 @@ class Retract(Phase):
         return Reference(x_d, x_d, self.R_d, velocity, ZERO3)
 
 
+class IdentifyTurn(Phase):
+    """Load identification: turn the tool about its TCP to the plan's next orientation (or
+    back home when every reading is in, and then conclude)."""
+
+    state = State.IDENTIFY
+
+    def __init__(self, task: SurfaceTask, s: ArmState, plan: IdentifyPlan) -> None:
+        self.plan = plan
+        self.t0 = s.t
+        self.x_d = task.actuator.x_d.copy()
+        self.R_from = task.actuator.R_d.copy()
+        target = plan.next_target
+        self.reading = target is not None
+        R_world_sensor = plan.home if target is None else target
+        R_tool0_tcp = s.R_world_sensor.T @ s.R
+        self.turn = pin.log3(self.R_from.T @ R_world_sensor @ R_tool0_tcp)
+        self.duration = max(float(np.linalg.norm(self.turn)) / identify.TURN_SPEED, 0.5)
+        self.home = False  # back at the first orientation: conclude at the next outer step
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
+        if self.home:
+            task.conclude_identification(s)
+            return None
+        u = min((s.t - self.t0) / self.duration, 1.0)
+        smooth = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+        R_d = self.R_from @ pin.exp3(smooth * self.turn)
+        if u >= 1.0 and self.reading:
+            task.enter(IdentifyRead(s.t, self.plan, self.x_d, R_d), "turned", s.t)
+        self.home = u >= 1.0 and not self.reading
+        return Reference(self.x_d, self.x_d, R_d, ZERO3, ZERO3)
+
+    def every_cycle(self, task: SurfaceTask, s: ArmState) -> bool:
+        return task.identify_watch(s)
+
+
+class IdentifyRead(Phase):
+    """Load identification: hold the orientation; once at rest for `SETTLE_S`, average the
+    raw readings for `READ_S` (a joint that moves again restarts the settling)."""
+
+    state = State.IDENTIFY
+
+    def __init__(self, t: float, plan: IdentifyPlan, x_d: FloatArray, R_d: FloatArray) -> None:
+        self.plan = plan
+        self.x_d = x_d
+        self.R_d = R_d
+        self.arrived = t
+        self.rest_from = t
+        self.reading = identify.Reading()
+        self.last: tuple[float, FloatArray] | None = None  # (t, q) of the previous cycle
+
+    def every_cycle(self, task: SurfaceTask, s: ArmState) -> bool:
+        if task.identify_watch(s):
+            return True
+        if self.last is not None and s.t > self.last[0]:
+            speed = float(np.max(np.abs(s.q - self.last[1]))) / (s.t - self.last[0])
+            if speed > identify.REST_SPEED:
+                self.rest_from, self.reading = s.t, identify.Reading()
+        self.last = (s.t, s.q)
+        if s.t - self.rest_from >= identify.SETTLE_S and s.raw_wrench is not None:
+            self.reading.add(s.raw_wrench, s.R_world_sensor)
+        if s.t - self.arrived > identify.REST_TIMEOUT_S:
+            where = f"orientation {len(self.plan.readings) + 1}"
+            task.fault(f"load identification: not at rest at {where}", s, retract=False)
+            return True
+        return False
+
+    def outer(self, task: SurfaceTask, s: ArmState, dt: float) -> Reference | None:
+        if s.t - self.rest_from >= identify.SETTLE_S + identify.READ_S and self.reading.count:
+            self.plan.readings.append(self.reading.mean())
+            task.enter(IdentifyTurn(task, s, self.plan), "read", s.t)
+        return Reference(self.x_d, self.x_d, self.R_d, ZERO3, ZERO3)
+
+
 class SurfaceTask:
     """One arm's task on a surface: the phases' shared state and the fault policy."""
 
@@ -255,6 +332,8 @@ class SurfaceTask:
         self.start_point = self.path(0.0).position
         self.phase: Phase = Holding(State.IDLE)
         self.paused = False
+        self.load: LoadIdentResult | None = None  # the last identified load
+        self.new_loads: list[LoadIdentResult] = []  # identified since the daemon last took them
 
     def enter(self, phase: Phase, reason: str, t: float) -> None:
         self.phase = phase
@@ -265,6 +344,49 @@ class SurfaceTask:
         self.supervisor.clear_fault()
         self.paused = False
         self.enter(Transfer(self, s), "start requested: transfer to the pre-contact point", s.t)
+
+    def identify(self, s: ArmState, tilt: float) -> None:
+        """From rest: turn through the load-identification orientations (TCP fixed)."""
+        resume = self.supervisor.state
+        try:
+            plan = IdentifyPlan(self.name, s.R_world_sensor, tilt, resume)
+        except LoadIdentError as exc:
+            self.fault(f"load identification refused: {exc}", s, retract=False)
+            return
+        self.actuator.hold(s)
+        reason = f"load identification: {len(plan.targets)} orientations, tilt {tilt:.3f} rad"
+        self.enter(IdentifyTurn(self, s, plan), reason, s.t)
+
+    def identify_watch(self, s: ArmState) -> bool:
+        """Every cycle while identifying: a force near the limit means the tool touched
+        something (hold there: no direction is known to be away), a lost force ends it."""
+        safety = self.config.safety
+        force = float(np.linalg.norm(s.force))
+        problem = None
+        if force > safety.max_force:
+            problem = f"{force:.1f} N on the tool (limit {safety.max_force:g} N): touching?"
+        elif s.force_age() > safety.force_timeout:
+            why = f" ({s.force_problem})" if s.force_problem else ""
+            problem = f"force signal lost or stale{why}"
+        if problem is not None:
+            self.fault(f"load identification: {problem}", s, retract=False)
+        return problem is not None
+
+    def conclude_identification(self, s: ArmState) -> None:
+        """Back home with every reading: fit; on success the wrench processing uses the
+        identified load and bias from now on; a poor fit faults and changes nothing."""
+        phase = self.phase
+        assert isinstance(phase, IdentifyTurn)
+        try:
+            result = phase.plan.conclude(self.sensing.wrench, s.t)
+        except ValueError as exc:  # LoadIdentError among them
+            self.fault(f"load identification refused: {exc}", s, retract=False)
+            return
+        self.sensing.wrench.use_load(result.fit.tool, result.fit.bias)
+        self.load = result
+        self.new_loads.append(result)
+        log.info("%s: %s", self.name, result.describe())
+        self.enter(Holding(phase.plan.resume), result.describe(), s.t)
 
     def retract(self, s: ArmState, then: State, reason: str) -> None:
         self.enter(Retract(self, s, then), reason, s.t)

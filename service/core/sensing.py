@@ -32,6 +32,8 @@ class ArmState:
             contact normal into the surface, so a positive force[2] presses.
         force_t: robot time of the newest valid force sample (None: none yet).
         force_problem: why the newest reading had no valid force, if its source said.
+        raw_wrench: this cycle's reading as the sensor gave it (sensor frame, environment on
+            tool, bias and tool weight in it; N, N·m), None when missing or not finite.
         motors_on, mode: the robot's own state.
     """
 
@@ -46,6 +48,7 @@ class ArmState:
     force_problem: str | None
     motors_on: bool
     mode: RobotMode
+    raw_wrench: FloatArray | None = None
 
     @property
     def normal_force(self) -> float:
@@ -100,6 +103,7 @@ class ArmSensing:
             force_problem=robot.wrench_problem,
             motors_on=robot.motors_on,
             mode=robot.mode,
+            raw_wrench=_finite(robot.wrench),
         )
 
     def _update_force(self, robot: RobotState, R_world_sensor: FloatArray) -> None:
@@ -120,3 +124,10 @@ class ArmSensing:
         # F_e of the paper is the force the robot applies: minus the reaction it measures.
         self._force = self.R_task.T @ (-reaction_world)
         self._force_t = robot.t - robot.wrench_age
+
+
+def _finite(wrench: FloatArray | None) -> FloatArray | None:
+    if wrench is None:
+        return None
+    raw = np.asarray(wrench, dtype=float)
+    return raw.copy() if raw.shape == (6,) and bool(np.all(np.isfinite(raw))) else None

@@ -1,7 +1,8 @@
 """The arm's state machine and the safety checks that gate its references.
 
-idle → approach → contact → track → retract → done, and fault from anywhere. Every
-transition is kept with its reason (the daemon logs and records them).
+idle → approach → contact → track → retract → done, and fault from anywhere; from idle or
+done, identify (load identification in free space) and back. Every transition is kept with
+its reason (the daemon logs and records them).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ class State(StrEnum):
     RETRACT = "retract"
     DONE = "done"
     FAULT = "fault"
+    IDENTIFY = "identify"  # turning the tool in free space to identify its load
 
 
 # States in which the tool may be touching the surface: leaving them goes through retract.

@@ -89,7 +89,8 @@ class WrenchProcessor:
             raise ValueError(f"cutoff_hz must be > 0, got {cutoff_hz!r}")
         self._tool = tool
         self._tau = 0.0 if math.isinf(cutoff_hz) else 1.0 / (2.0 * math.pi * cutoff_hz)
-        self._weight_world = tool.mass * _vector(gravity, 3, "gravity")
+        self._gravity = _vector(gravity, 3, "gravity")
+        self._weight_world = tool.mass * self._gravity
         self._bias = np.zeros(6)
         self._tared = False
         self._y: FloatArray | None = None
@@ -132,6 +133,17 @@ class WrenchProcessor:
         w = _vector(raw, 6, "raw wrench")
         R = _rotation(R_world_sensor, "R_world_sensor")
         self._bias = w - self._tool_wrench(R)
+        self._tared = True
+        self._y = None
+
+    def use_load(self, tool: ToolLoad, bias: ArrayLike) -> None:
+        """Compensate `tool` from now on, with `bias` as the sensor's bias (an identified
+        load: `LoadFit.tool`, `LoadFit.bias`); restarts the filter. A later tare measures
+        the bias again with this tool."""
+        b = _vector(bias, 6, "bias")
+        self._tool = tool
+        self._weight_world = tool.mass * self._gravity
+        self._bias = b.copy()
         self._tared = True
         self._y = None
 

@@ -1,7 +1,8 @@
 """`forceplan client ...` and `forceplan router`: subcommands registered by `service/cli.py`.
 
     forceplan client [--cell C] [--arm A] [--connect E] [--config F] status|start|stop|pause|
-                     resume|tare|set-force N|load-task FILE|watch [--duration S --count-only]
+                     resume|tare|set-force N|load-task FILE|identify-load [--tilt RAD]|
+                     watch [--duration S --count-only]
     forceplan router [--listen tcp/127.0.0.1:7447] [--config deploy/zenoh-router.json5]
 
 Also runnable alone: `python -m forceplan.service.remote.cli_zenoh client status`.
@@ -39,8 +40,10 @@ def add_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentPars
         for field, info in command.request.model_fields.items():
             if field == "toml":  # the CLI reads the file; the wire carries its text
                 action.add_argument("file", type=Path, help="experiment file (TOML)")
-            else:
+            elif info.is_required():
                 action.add_argument(field, type=float, help=info.description)
+            else:  # an optional field is an option, left out of the request when not given
+                action.add_argument(f"--{field}", type=float, help=info.description)
     watch = actions.add_parser("watch", help="live view of force, position error and state")
     watch.add_argument("--duration", type=float, help="stop after S seconds")
     watch.add_argument("--count-only", action="store_true", help="print a JSON count summary")
@@ -103,6 +106,7 @@ def _command(client: ControlClient, args: argparse.Namespace) -> int:
         field: args.file.read_text() if field == "toml" else getattr(args, field)
         for field in command.request.model_fields
     }
+    fields = {field: value for field, value in fields.items() if value is not None}
     reply = client.call(command.name, fields, timeout=args.timeout)
     print(json.dumps(reply, default=str))
     return 0 if reply.get("ok") else 1

@@ -45,6 +45,14 @@ class ControlApi(Protocol):
         threshold) and stays the setpoint margin below the force limit."""
         ...
 
+    def identify_load(self, tilt: float | None = None) -> None:
+        """Identify the tool's load (mass, centre of mass, sensor bias): turn the tool about
+        its TCP through seven orientations tilted by `tilt` rad (default 35°) and a check
+        one, at rest in each, then fit. Refused unless every arm is idle or done, and for a
+        cooperative task. The result is in `status` (per arm, `load`) once done; a poorly
+        excited fit faults the arm and changes nothing."""
+        ...
+
     def load_task(self, toml: str) -> None:
         """Replace [task] (and [controller]) from an experiment-file text. Refused unless
         idle/done, or when it tries to change [cell] or [safety]; never starts by itself."""

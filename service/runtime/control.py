@@ -1,8 +1,10 @@
 """The daemon's command surface (`ControlApi`): operator commands on a running cell.
 
 Commands are checked by the control core (`service.core.cell`) and change nothing when refused.
-Accepted commands that alter a run (pause, resume, set-force, load-task, start, stop, tare)
-are logged and handed to `on_event` for the recording; refusals are logged, rate-limited.
+Accepted commands that alter a run (pause, resume, set-force, load-task, start, stop, tare,
+identify-load) are logged and handed to `on_event` for the recording; refusals are logged,
+rate-limited. Identified loads are kept per arm (in `status`, and carried over to the arms a
+loaded task brings).
 Authority stays with the daemon: a loaded task brings its own `[task]` and `[controller]`
 only; the cell and the safety limits are the daemon's own and cannot be changed over the wire.
 """
@@ -20,6 +22,7 @@ from forceplan.adapters.cellfile import CellConfig, ConfigError, FileModel, pars
 from forceplan.service.config import ExperimentConfig, SafetyConfig
 from forceplan.service.core.cell import Cell, make_cell
 from forceplan.service.core.cycle import CommandRefused
+from forceplan.service.core.identify import LoadIdentResult
 from forceplan.service.core.supervisor import State
 
 log = logging.getLogger("forceplan.control")
@@ -39,6 +42,7 @@ class CellControl:
         self._on_event = on_event
         self._drops = drops
         self._refusals_logged_at: dict[str, float] = {}
+        self.loads: dict[str, LoadIdentResult] = {}  # per arm, the last identified load
 
     def status(self) -> dict[str, Any]:
         return {
@@ -55,6 +59,7 @@ class CellControl:
                     "task_time": arm.task_time,
                     "counters": dict(arm.counters),
                     "drops": self._drops(name),
+                    "load": self.loads[name].summary() if name in self.loads else None,
                 }
                 for name, arm in self.cell.arms.items()
             },
@@ -78,6 +83,16 @@ class CellControl:
     def set_force(self, newtons: float) -> None:
         self._run("set_force", lambda: self.cell.set_force(newtons), f"{newtons:g} N")
 
+    def identify_load(self, tilt: float | None = None) -> None:
+        detail = "" if tilt is None else f"tilt {tilt:g} rad"
+        self._run("identify_load", lambda: self.cell.identify_load(tilt), detail)
+
+    def take_load_results(self) -> list[LoadIdentResult]:
+        """Loads identified since the last call (the daemon records and writes them)."""
+        results = self.cell.take_load_results()
+        self.loads.update({result.arm: result for result in results})
+        return results
+
     def load_task(self, toml: str) -> None:
         self._run("load_task", lambda: self._load(toml), "")
 
@@ -88,6 +103,8 @@ class CellControl:
         config = self._merged(toml_text)
         self.cell = make_cell(config)  # fresh arms hold where the robot is
         self.config = config
+        for result in self.loads.values():  # the tool is the same: keep what was identified
+            self.cell.use_load(result)
 
     def _merged(self, toml_text: str) -> ExperimentConfig:
         """The daemon's config with the new file's [task] (and [controller], if given)."""

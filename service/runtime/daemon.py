@@ -29,6 +29,7 @@ from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
+from forceplan.service.runtime.load_results import event_detail, write_tool_toml
 
 log = logging.getLogger("forceplan.daemon")
 
@@ -237,6 +238,7 @@ class Daemon:
                 for listener in self.listeners:
                     listener(name, step.record)
             self._record_transitions(recorder)
+            self._record_loads(recorder)  # load identification (branch loadid): event and file
             if self.options.progress_json and received - last_progress > PROGRESS_PERIOD_S:
                 last_progress = received
                 self._print_progress(steps)
@@ -260,6 +262,11 @@ class Daemon:
             for tr in arm.supervisor.take_transitions():
                 recorder.write_event(tr.t, tr.arm, f"{tr.source}->{tr.target}", tr.reason)
                 self._ran_task = self._ran_task or tr.target is State.APPROACH
+
+    def _record_loads(self, recorder: Recorder) -> None:
+        for result in self.control.take_load_results():
+            recorder.write_event(result.t, result.arm, "load_identified", event_detail(result))
+            write_tool_toml(self.options.out_dir, result, self.config.cell.tool)
 
     def _record_link_events(self, recorder: Recorder) -> None:
         for name, link in self.links.items():

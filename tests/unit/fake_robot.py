@@ -2,8 +2,9 @@
 
 The arm follows its joint target through a first-order lag; a spring plane gives the contact
 force, which a noiseless sensor reports in the tool0 frame with the tool's weight and a bias.
-It speaks the core's `RobotState`/`ArmTarget` directly. Real physics and the real wire are
-tested against `sim_robot` over UDP elsewhere.
+It speaks the core's `RobotState`/`ArmTarget` directly. The tool it really carries may differ
+from the configured one (`tool_mass`, `tool_com`), as a real tool's does. Real physics and the
+real wire are tested against `sim_robot` over UDP elsewhere.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ class FakeRobot:
         lag_s: float = 0.03,
         bias: np.ndarray | None = None,
         force_noise: float = 0.0,
+        tool_mass: float | None = None,
+        tool_com: np.ndarray | None = None,
     ) -> None:
         self.controller = controller
         self.q = np.array(q0, dtype=float)
@@ -40,6 +43,8 @@ class FakeRobot:
         self.point = np.array(surface.point)
         self.normal = np.array(surface.normal)
         self.tool = controller.config.cell.tool
+        self.tool_mass = self.tool.mass if tool_mass is None else tool_mass
+        self.tool_com = np.array(self.tool.com_xyz if tool_com is None else tool_com, dtype=float)
         self.t = 0.0
         self.epoch = 1
         self.motors_on = True
@@ -58,8 +63,8 @@ class FakeRobot:
     def state(self) -> RobotState:
         tool0 = self.controller.kinematics.tool0_pose(self.q)
         R = np.asarray(tool0.rotation)
-        weight = R.T @ (self.tool.mass * GRAVITY)
-        com = np.array(self.tool.com_xyz)
+        weight = R.T @ (self.tool_mass * GRAVITY)
+        com = self.tool_com
         contact = R.T @ self.contact_force_world()
         tcp = np.array(self.tool.tcp_xyz)
         wrench = np.concatenate((weight + contact, np.cross(com, weight) + np.cross(tcp, contact)))

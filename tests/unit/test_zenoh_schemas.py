@@ -12,6 +12,7 @@ import pytest
 from forceplan.adapters.zenoh import keys
 from forceplan.adapters.zenoh.schemas import (
     REQUESTS,
+    IdentifyLoad,
     LoadTask,
     RequestError,
     SetForce,
@@ -48,6 +49,9 @@ def test_requests_validate() -> None:
     assert decode_request("start", encode_request()) == REQUESTS["start"]()
     assert decode_request("set_force", encode_request({"newtons": 3})) == SetForce(newtons=3.0)
     assert decode_request("load_task", encode_request({"toml": "a = 1"})) == LoadTask(toml="a = 1")
+    assert decode_request("identify_load", b"") == IdentifyLoad()
+    tilted = decode_request("identify_load", encode_request({"tilt": 0.5}))
+    assert tilted == IdentifyLoad(tilt=0.5)
 
 
 @pytest.mark.parametrize(
@@ -63,6 +67,8 @@ def test_requests_validate() -> None:
         ("set_force", msgpack.packb({"newtons": math.nan}), "must be finite"),
         ("load_task", msgpack.packb({"toml": ""}), "toml"),
         ("load_task", b"\x00" * (256 * 1024 + 1), "too large"),
+        ("identify_load", msgpack.packb({"tilt": math.inf}), "must be finite"),
+        ("identify_load", msgpack.packb({"tilt": "steep"}), "tilt"),
     ],
 )
 def test_bad_requests_name_the_problem(name: str, payload: bytes, words: str) -> None:
@@ -117,6 +123,7 @@ def test_one_command_table_drives_dispatch_and_the_cli() -> None:
     examples: dict[str, dict[str, Any]] = {
         "set_force": {"newtons": 12.0},
         "load_task": {"toml": "x"},
+        "identify_load": {"tilt": 0.5},
     }
     for command in COMMAND_TABLE:
         fields = examples.get(command.name, {})
@@ -128,6 +135,9 @@ def test_one_command_table_drives_dispatch_and_the_cli() -> None:
     add_subcommands(parser.add_subparsers(dest="sub"))
     client = parser.parse_args(["client", "set-force", "12.5"])
     assert client.command.name == "set_force" and client.newtons == 12.5
+    client = parser.parse_args(["client", "identify-load", "--tilt", "0.4"])
+    assert client.command.name == "identify_load" and client.tilt == 0.4
+    assert parser.parse_args(["client", "identify-load"]).tilt is None  # optional
     for command in COMMAND_TABLE:
         argv = ["client", command.cli_name]
         argv += {"set_force": ["3"], "load_task": ["x.toml"]}.get(command.name, [])

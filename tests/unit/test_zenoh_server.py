@@ -52,6 +52,9 @@ class RecordingApi:
     def load_task(self, toml_text: str) -> None:
         self.calls.append(("load_task", toml_text))
 
+    def identify_load(self, tilt: float | None = None) -> None:
+        self.calls.append(("identify_load", tilt))
+
 
 class FakeBytes:
     def __init__(self, data: bytes) -> None:
