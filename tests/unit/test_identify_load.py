@@ -184,17 +184,10 @@ def test_a_lost_force_signal_ends_the_identification_holding() -> None:
 
 
 def test_a_cooperative_cell_refuses() -> None:
-    from forceplan.service.config import parse_experiment
+    from forceplan.service.config import load_experiment
     from forceplan.service.core.cell import make_cell
 
-    two_arms = (CONFIG.parent / "sim_two_arms.toml").read_text().split("[sim]")[0]
-    text = two_arms + (
-        '[cell.object]\nkind = "box"\nsize = [0.2, 0.1, 0.1]\nmass = 0.5\n'
-        "xyz = [0.9, 0.0, 0.8]\n"
-        '[task]\nkind = "cooperative"\nduration = 5.0\n'
-        '[[task.stages]]\nstart = 0.0\ngrasp_force = {kind = "constant", value = 10.0}\n'
-    )
-    cell = make_cell(parse_experiment(text, CONFIG.parent / "two_arms.toml"))
+    cell = make_cell(load_experiment(CONFIG.parent / "exp2_cooperative_insertion.toml"))
     with pytest.raises(CommandRefused, match="surface task"):
         cell.identify_load()
 
