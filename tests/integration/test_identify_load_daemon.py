@@ -37,6 +37,9 @@ def _config(tmp_path: Path) -> Path:
     urdf = (CONFIGS / "robots" / "irb2400.urdf").resolve()
     text = text.replace('urdf = "robots/irb2400.urdf"', f'urdf = "{urdf}"')
     text = text.replace("port = 49152", f"port = {free_udp_port()}")
+    # The robot-feedback watchdog waits in wall time; in lockstep on a loaded machine the sim
+    # can stall longer than 0.5 s between cycles, which is not what this test is about.
+    text = text.replace("feedback_timeout = 0.5", "feedback_timeout = 3.0")
     text = text.replace("duration = 60.0", "duration = 60.0\nautostart = false")
     text += f"\n[sim.tool_truth]\nmass = {TRUE_MASS}\ncom_xyz = {TRUE_COM.tolist()}\n"
     path = tmp_path / "exp1_netft_heavy_tool.toml"

@@ -33,6 +33,9 @@ def _config(tmp_path: Path, fault: str) -> Path:
     text = text.replace("duration = 60.0", "duration = 20.0")
     assert text.count("port = 49152") == 2  # the daemon's source and the sim's box
     text = text.replace("port = 49152", f"port = {free_udp_port()}")
+    # The robot-feedback watchdog waits in wall time; in lockstep on a loaded machine the sim
+    # can stall longer than 0.5 s between cycles, which is not what this test is about.
+    text = text.replace("feedback_timeout = 0.5", "feedback_timeout = 3.0")
     text += (
         f'\n[[sim.netft.rob1.faults]]\nkind = "{fault}"\nat_s = {FAULT_AT_S}\n'
         f"duration_s = {FAULT_FOR_S}\n"
