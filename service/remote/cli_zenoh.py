@@ -2,7 +2,7 @@
 
     forceplan client [--cell C] [--arm A] [--connect E] [--config F] [--timeout S] [--json]
                      status|start|stop|pause|resume|tare|set-force N|load-task FILE|
-                     watch [--duration S] [--count-only]
+                     identify-load [--tilt RAD]|watch [--duration S] [--count-only]
     forceplan router [--listen tcp/127.0.0.1:7447] [--config deploy/zenoh-router.json5]
 
 Also runnable alone: `python -m forceplan.service.remote.cli_zenoh client status`.
@@ -108,8 +108,10 @@ def _add_actions(client: OneLineParser, parents: list[OneLineParser]) -> None:
         for field, info in command.request.model_fields.items():
             if field == "toml":  # the CLI reads the file; the wire carries its text
                 action.add_argument("file", type=flags.existing_file, help="experiment file (TOML)")
-            else:
+            elif info.is_required():
                 action.add_argument(field, type=flags.finite_float, help=info.description)
+            else:  # an optional field is an option, left out of the request when not given
+                action.add_argument(f"--{field}", type=flags.finite_float, help=info.description)
     watch = actions.add_parser(
         "watch",
         parents=parents,
@@ -175,6 +177,7 @@ def _command(client: Any, args: argparse.Namespace, where: str) -> int:
         field: args.file.read_text() if field == "toml" else getattr(args, field)
         for field in command.request.model_fields
     }
+    fields = {field: value for field, value in fields.items() if value is not None}
     reply = client.call(command.name, fields, timeout=args.timeout)
     if args.json:
         print(json.dumps(reply, default=str))

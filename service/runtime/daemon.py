@@ -30,6 +30,7 @@ from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
+from forceplan.service.runtime.load_results import event_detail, write_tool_toml
 from forceplan.service.runtime.rt import RealtimeOptions, prepare
 
 log = logging.getLogger("forceplan.daemon")
@@ -71,7 +72,7 @@ class Daemon:
             config = config.model_copy(update={"controller": controller})
         self.options = options
         self.transport = options.transport or config.controller.transport
-        self.links = self._make_links(config)
+        self.links = make_links(config, self.transport, options.port)
         self.forces = {
             arm: NetFtForce(source) for arm, source in config.controller.force_sources.items()
         }
@@ -92,24 +93,6 @@ class Daemon:
     @property
     def cell(self) -> Cell:
         return self.control.cell
-
-    def _make_links(self, config: ExperimentConfig) -> dict[str, RobotLink]:
-        links: dict[str, RobotLink] = {}
-        for index, arm in enumerate(config.cell.arms):
-            port = arm.egm_port if self.options.port is None else self.options.port + index
-            settings = LinkSettings(
-                cell=config.cell.name,
-                arm=arm.name,
-                host=config.controller.host,
-                port=port,
-                zenoh_endpoints=config.controller.zenoh_endpoints,
-                j23_coupled=arm.j23_coupled,
-                robot=arm.robot,
-                admit_after=ADMIT_AFTER,
-                command_mode=config.controller.command_mode,
-            )
-            links[arm.name] = make_link(self.transport, settings)
-        return links
 
     def _link_drops(self, arm: str) -> dict[str, int]:
         drops = self.links[arm].drops()
@@ -242,6 +225,7 @@ class Daemon:
             for name, record in self.cell.object_records().items():
                 recorder.write_cycle(_record(name, record, latency))
             self._record_transitions(recorder)
+            self._record_loads(recorder)  # load identification (branch loadid): event and file
             if self.options.progress_json and received - last_progress > PROGRESS_PERIOD_S:
                 last_progress = received
                 self._print_progress(steps)
@@ -265,6 +249,11 @@ class Daemon:
             for tr in arm.supervisor.take_transitions():
                 recorder.write_event(tr.t, tr.arm, f"{tr.source}->{tr.target}", tr.reason)
                 self._ran_task = self._ran_task or tr.target is State.APPROACH
+
+    def _record_loads(self, recorder: Recorder) -> None:
+        for result in self.control.take_load_results():
+            recorder.write_event(result.t, result.arm, "load_identified", event_detail(result))
+            write_tool_toml(self.options.out_dir, result, self.config.cell.tool)
 
     def _record_link_events(self, recorder: Recorder) -> None:
         for name, link in self.links.items():
@@ -302,6 +291,25 @@ class Daemon:
         line = {"progress": arms, "duration": self.config.task.duration}
         sys.stdout.write(json.dumps(line) + "\n")
         sys.stdout.flush()
+
+
+def make_links(config: ExperimentConfig, transport: str, port: int | None) -> dict[str, RobotLink]:
+    """One link per arm; `port` overrides the first arm's (the others follow: +1, +2, ...)."""
+    links: dict[str, RobotLink] = {}
+    for index, arm in enumerate(config.cell.arms):
+        settings = LinkSettings(
+            cell=config.cell.name,
+            arm=arm.name,
+            host=config.controller.host,
+            port=arm.egm_port if port is None else port + index,
+            zenoh_endpoints=config.controller.zenoh_endpoints,
+            j23_coupled=arm.j23_coupled,
+            robot=arm.robot,
+            admit_after=ADMIT_AFTER,
+            command_mode=config.controller.command_mode,
+        )
+        links[arm.name] = make_link(transport, settings)
+    return links
 
 
 def _record(arm: str, out: StepRecord, latency: float) -> CycleRecord:
