@@ -90,7 +90,9 @@ class SimConfig(FileModel):
     comm_timeout_s: float = Field(default=1.0, gt=0.0)  # no sensor message this long: session ends
     auto_restart: bool = True  # start a new session after `restart_delay_s`
     restart_delay_s: float = Field(default=1.0, ge=0.0)
-    lockstep_timeout_s: float = Field(default=0.5, gt=0.0)  # lockstep: advance anyway then
+    # lockstep: advance anyway after this long without a reply; well under the daemon's 0.5 s
+    # feedback watchdog, so a lost reply never starves the daemon into a fault
+    lockstep_timeout_s: float = Field(default=0.2, gt=0.0)
     lockstep_spin_s: float = Field(default=0.002, ge=0.0)  # lockstep: busy-poll this long first
     sensor_host: str = "127.0.0.1"  # the service's address (port: [[cell.arms]].egm_port)
     seed: int = 0
