@@ -4,6 +4,7 @@ of what was recorded, with a note of what was recovered and the caveats above th
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -28,6 +29,12 @@ def test_report_of_a_daemon_killed_mid_task(tmp_path: Path) -> None:
                 break
         else:
             pytest.fail("the task never reached track")
+        # The recording's writer is a child process that completes the file when only the
+        # daemon dies; kill it as well (a machine reset, a cgroup kill) to leave a cut file.
+        writers = _children(cell.daemon.pid)
+        assert writers, "no recording writer process under the daemon"
+        for pid in writers:
+            os.kill(pid, signal.SIGKILL)
         cell.daemon.send_signal(signal.SIGKILL)
         assert cell.daemon.wait(timeout=30) == -signal.SIGKILL
     recording = tmp_path / "run.mcap"
@@ -53,3 +60,8 @@ def test_report_of_a_daemon_killed_mid_task(tmp_path: Path) -> None:
     print(f"last progress t={last_seen:.2f} s, last recovered track cycle t={window[1]:.2f} s")
     assert window[1] > last_seen - 1.0
     assert not (tmp_path / "metrics.json").exists()  # the run's folder was not written over
+
+
+def _children(pid: int) -> list[int]:
+    text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    return [int(p) for p in text.split()]
