@@ -167,7 +167,10 @@ class _Endpoint:
                     self._wakeup.clear()
                     await self._wakeup.wait()
         except TimeoutError:
-            return False
+            # A loop that was stalled (a loaded machine) wakes with the datagram read and the
+            # timer expired in the same pass, and the timer may win: what arrived, arrived.
+            if self._count == self._returned:
+                return False
         self._superseded += self._count - self._returned - 1
         self._returned = self._count
         return True

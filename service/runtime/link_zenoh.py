@@ -141,10 +141,9 @@ class ZenohLink:
             raise RuntimeError(f"{self.name}: link not open")
         if self._latest is self._returned:
             self._fresh.clear()
-            try:
+            # A stalled loop can time out with the feedback already here: it is looked at below.
+            with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._fresh.wait(), timeout)
-            except TimeoutError:
-                return None
             if self._session is None or self._latest is self._returned:
                 return None
         self._returned = self._latest
