@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import json
+import math
 import signal
 import socket
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from forceplan.service.analysis.metrics import exp1_indexes
@@ -45,6 +48,8 @@ def _demo(out: Path, *extra: str) -> dict[str, dict[str, Any]]:
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "paper" in result.stdout  # the Table-1-style comparison was printed
+    assert "100 %" in result.stdout and "rob1: done" in result.stdout  # the bar's final state
+    assert "covers: phase track" in result.stdout and "caveat" not in result.stdout
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["experiment"] == "exp1"
     assert metrics["outer_rate_hz"] == 25
@@ -57,16 +62,55 @@ def egm_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, 
     return out, _demo(out)
 
 
+# exp1 in lockstep, seed 1 (the demo's), in the sim's real world ([sim.truth]): e RMSE
+# 0.5309 mm, L∞ 0.6575 mm; e_fz RMSE 0.2431 N, L∞ 1.6866 N; e_t RMSE 0.115 mm (README's table).
+# Before the real world landed e was 0.106 mm and e_fz 0.084 N, 8× below the paper's row
+# (0.904 mm, 0.5855 N RMSE): the paper's row could not catch a regression. Most of e is now the
+# plane's offset, which the service cannot see; that part is derived below (e_n), and what
+# the controller makes (e_t, e_fz) gets twice what we measure: the sim's world may get more
+# realistic errors, and more than 2× is a regression to look at.
+E_T_RMSE_MAX_MM = 0.23
+E_FZ_RMSE_MAX_N = 0.49
+E_FZ_LINF_MAX_N = 3.4
+
+
+def _expected_normal_error_mm(config: Path) -> float:
+    """RMS of e_n = (x − x_0)·n over the circle, from the file's [sim.truth] alone.
+
+    The tip rests on the true plane (point p_0 + Δp, normal R(rpy) n), sunk F_d/k into it
+    with k = stiffness × surface_stiffness_factor; x_0 runs on the drawn plane, so
+    e_n(τ) = n'·(p_0' − x_0(τ)) / (n'·n) − F_d(τ)/k. Circle (paper): x_0 = c + r (sin w,
+    cos φ cos w, sin φ cos w), w = 2πτ/60 s, r = 40 mm, φ = 43.5°; F_d = 1 + 9 (1 − e^(−τ/10 s))
+    N. exp1's file gives: offset n'·Δp = 0.572 mm, tilt |n' − n| = 1.33 mrad (±0.053 mm over
+    the circle), k = 1.5e5 N/m (0.007–0.067 mm sunk): e_n RMS = 0.518 mm."""
+    raw = tomllib.loads(config.read_text())
+    surface, truth = raw["cell"]["surface"], raw["sim"]["truth"]
+    n, p0 = np.array(surface["normal"]), np.array(surface["point"])
+    n_true = pin.rpy.rpyToMatrix(*truth["surface_error"]["rpy"]) @ n
+    p_true = p0 + np.array(truth["surface_error"]["xyz"])
+    k = raw["sim"]["contact"]["stiffness"] * truth["surface_stiffness_factor"]
+    tau = np.linspace(0.0, 60.0, 6001)
+    w, phi, r = 2 * np.pi * tau / 60.0, np.radians(43.5), 0.040
+    x_0 = p0 + r * np.stack([np.sin(w), np.cos(phi) * np.cos(w), np.sin(phi) * np.cos(w)], 1)
+    f_d = 1.0 + 9.0 * (1.0 - np.exp(-tau / 10.0))
+    e_n = (p_true - x_0) @ n_true / (n_true @ n) - f_d / k
+    return float(np.sqrt(np.mean(e_n**2))) * 1e3
+
+
 @pytest.mark.timeout(600)
-def test_demo_exp1_fast_reaches_the_papers_row(
+def test_demo_exp1_fast_stays_near_what_we_measure(
     egm_demo: tuple[Path, dict[str, dict[str, Any]]],
 ) -> None:
     out, indexes = egm_demo
+    print({name: (index["rmse"], index["linf"]) for name, index in indexes.items()})
     assert indexes["e"]["unit"] == "mm"
-    assert indexes["e"]["rmse"] <= 0.904  # the paper's experiment 1 row
-    assert indexes["e_fz"]["rmse"] <= 0.586
-    assert indexes["e"]["linf"] <= 1.2708
-    assert indexes["e_fz"]["linf"] <= 1.8679
+    e_n = _expected_normal_error_mm(CONFIGS / "exp1_rigid_circle.toml")
+    assert indexes["e_n"]["rmse"] == pytest.approx(e_n, rel=0.1)
+    assert indexes["e_t"]["rmse"] <= E_T_RMSE_MAX_MM
+    # e = √(e_n² + e_t²), the paper's index: within what the two bounds above allow.
+    assert 0.9 * e_n <= indexes["e"]["rmse"] <= math.hypot(1.1 * e_n, E_T_RMSE_MAX_MM)
+    assert indexes["e_fz"]["rmse"] <= E_FZ_RMSE_MAX_N
+    assert indexes["e_fz"]["linf"] <= E_FZ_LINF_MAX_N
     for name in ("exp1_force.png", "exp1_xyz.png", "exp1_position_error.png", "run.mcap"):
         assert (out / name).stat().st_size > 1000
     recording = read_recording(out / "run.mcap")
@@ -156,7 +200,12 @@ def test_pose_targets_with_speed_feedforward_track_as_well(tmp_path: Path) -> No
     table = read_recording(tmp_path / "run" / "run.mcap").cycles["rob1"]
     e, e_fz = exp1_indexes(table)
     assert float(np.ptp(table.t[table.state == "track"])) > 14.0
-    assert e.rmse < 0.5  # mm
+    # e is measured against the drawn plane; the sim's real one ([sim.truth]) is this far off
+    surface = load_experiment(config).cell.surface
+    assert surface is not None
+    moved = tomllib.loads(text)["sim"]["truth"]["surface_error"]["xyz"]
+    offset_mm = 1e3 * abs(float(np.array(surface.normal) @ np.array(moved)))
+    assert e.rmse < 0.5 + offset_mm  # mm
     assert e_fz.rmse < 0.5  # N
 
 
