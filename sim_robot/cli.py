@@ -1,81 +1,152 @@
-"""`python -m sim_robot CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]
-[--truth DIR] [--ideal-world]`.
+"""`forceplan sim CONFIG [--lockstep] [--seed N] [--sensor HOST:PORT] [--duration S]
+[--truth DIR] [--ideal-world] [--stats FILE]`.
 
 Serves the cell of an experiment file as a simulated closed ABB controller. Prints what it
 serves and where, then one line `READY` once its sockets are up; exits 0 on SIGINT/SIGTERM or
 after `--duration` simulated seconds. `--sensor` overrides the sensor address of the first arm;
 arm i then uses PORT + i. `--truth DIR`: write the ground truth (sim_robot/truth_log.py) there
 on the way out. `--ideal-world`: the world as `[cell]` draws it, whatever `[sim.truth]` says.
+`--stats FILE` writes the robot-side reply statistics at exit (`sim_robot.reply_stats`):
+`{"arms": {name: {"cycles", "replies", "missed_replies", "reply_latency_us": {"p50", "p99",
+"p999", "max"}}}}`. Also runnable alone: `python -m forceplan.sim_robot CONFIG`.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from forceplan.adapters.cellfile import ConfigError
-from forceplan.sim_robot.cell import Cell
-from forceplan.sim_robot.config import load_config
-from forceplan.sim_robot.netft_server import NetFtServer
-from forceplan.sim_robot.runner import Stopper, run
-from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
-from forceplan.sim_robot.truth_log import TruthRecorder
+from forceplan import __version__
+from forceplan.service import flags
+from forceplan.service.errors import OneLineParser, UserError, guard
+
+if TYPE_CHECKING:  # heavy (pinocchio): imported when the sim runs, not for --help
+    from forceplan.sim_robot.cell import Cell
+    from forceplan.sim_robot.netft_server import NetFtServer
+    from forceplan.sim_robot.transport import RobotTransport
+    from forceplan.sim_robot.truth_log import TruthRecorder
+
+PROG = "forceplan sim"
+TRANSPORTS = ("egm", "zenoh")  # sim_robot/transport.py's registry
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
-def _endpoint(text: str) -> Endpoint:
+def _endpoint(text: str) -> tuple[str, int]:
     host, sep, port = text.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return Endpoint(host, int(port))
+    return host, int(port)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="sim_robot", description=__doc__.split("\n")[0])
-    p.add_argument("config", help="experiment file (TOML) with [cell] and [sim]")
-    p.add_argument("--lockstep", action="store_true", help="advance after each reply")
-    p.add_argument("--seed", type=int, default=None, help="noise seed (default: [sim].seed)")
-    p.add_argument("--sensor", type=_endpoint, default=None, help="HOST:PORT of arm 1's sensor")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds, then exit")
-    p.add_argument("--transport", default="egm", help="robot-side transport (default: egm)")
-    p.add_argument("--truth", type=Path, default=None, help="folder for the ground truth files")
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The sim's options, shared by `forceplan sim` and `python -m forceplan.sim_robot`."""
     p.add_argument(
-        "--ideal-world", action="store_true", help="no [sim.truth] errors and no EGM dead time"
+        "config", type=flags.existing_file, help="experiment file (TOML) with [cell] and [sim]"
     )
-    p.add_argument("--log-level", default="WARNING")
-    return p
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance one 4 ms cycle after each reply of the daemon (faster than real time)",
+    )
+    p.add_argument(
+        "--seed", type=flags.seed, metavar="N", help="sensor-noise seed (default: [sim].seed)"
+    )
+    p.add_argument(
+        "--sensor",
+        type=_endpoint,
+        metavar="HOST:PORT",
+        help="where arm 1's EGM sensor (the daemon) listens, arm i on PORT+i-1 "
+        "(default: [sim].sensor_host and [cell.arms].egm_port)",
+    )
+    p.add_argument(
+        "--duration",
+        type=flags.positive_float,
+        metavar="S",
+        help="exit after S simulated seconds (default: run until SIGINT/SIGTERM)",
+    )
+    p.add_argument(
+        "--transport",
+        choices=TRANSPORTS,
+        default="egm",
+        help="robot-side transport (default egm)",
+    )
+    p.add_argument(
+        "--truth",
+        type=flags.folder,
+        metavar="DIR",
+        help="folder for the sim's ground-truth files, written on the way out",
+    )
+    p.add_argument(
+        "--ideal-world",
+        action="store_true",
+        help="the world as [cell] draws it: no [sim.truth] errors and no EGM dead time",
+    )
+    p.add_argument(
+        "--stats",
+        type=Path,
+        metavar="FILE",
+        help="write the robot-side reply statistics (JSON) at exit",
+    )
+    p.add_argument(
+        "--log-level",
+        type=str.upper,
+        choices=LOG_LEVELS,
+        default="WARNING",
+        help="stderr log level (default WARNING: session changes and stops)",
+    )
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr)
-    try:
-        cfg, urdf = load_config(args.config)
-    except ConfigError as exc:
-        print(f"sim_robot: {exc}", file=sys.stderr)
-        return 2
+def run(args: argparse.Namespace) -> int:
+    """Serve the cell until stopped (`args` from `add_arguments`)."""
+    level = "DEBUG" if getattr(args, "verbose", False) else args.log_level
+    logging.basicConfig(level=level, stream=sys.stderr, force=True)
+    from forceplan.sim_robot.cell import Cell
+    from forceplan.sim_robot.config import load_config
+    from forceplan.sim_robot.netft_server import NetFtServer
+    from forceplan.sim_robot.transport import Endpoint, TransportError, open_transport
+    from forceplan.sim_robot.truth_log import TruthRecorder
+
+    cfg, urdf = load_config(args.config)
+    _warn_if_daemon_part_broken(args.config)
     if args.sensor is not None:
-        sensors = [
-            Endpoint(args.sensor.host, args.sensor.port + i) for i in range(len(cfg.cell.arms))
-        ]
+        host, port = args.sensor
+        sensors = [Endpoint(host, port + i) for i in range(len(cfg.cell.arms))]
     else:
         sensors = [Endpoint(cfg.sim.sensor_host, a.egm_port) for a in cfg.cell.arms]
     cell = Cell(cfg, str(urdf), seed=args.seed, ideal=args.ideal_world)
     recorder = TruthRecorder(cell) if args.truth is not None else None
     cell.recorder = recorder
-    try:
-        boxes = NetFtServer(cell, seed=args.seed)  # the arms' Net F/T boxes, if any enabled
-    except (ConfigError, OSError) as exc:
-        print(f"sim_robot: {exc}", file=sys.stderr)
-        return 2
+    boxes = NetFtServer(cell, seed=args.seed)  # the arms' Net F/T boxes, if any enabled
     try:
         transport = open_transport(args.transport, cfg, sensors)
-    except (TransportError, OSError) as exc:
+    except TransportError as exc:
         boxes.close()
-        print(f"sim_robot: {exc}", file=sys.stderr)
-        return 2
+        raise UserError(str(exc)) from exc
+    except OSError:
+        boxes.close()
+        raise
+    return _serve(args, cell, transport, boxes, recorder)
+
+
+def _serve(
+    args: argparse.Namespace,
+    cell: Cell,
+    transport: RobotTransport,
+    boxes: NetFtServer,
+    recorder: TruthRecorder | None,
+) -> int:
+    from forceplan.sim_robot.reply_stats import ReplyStats
+    from forceplan.sim_robot.runner import Stopper
+    from forceplan.sim_robot.runner import run as run_cell
+
+    cfg = cell.cfg
     stopper = Stopper()
+    replies = ReplyStats([a.name for a in cfg.cell.arms])
     try:
         mode = "lockstep" if args.lockstep else "real time"
         seed = cfg.sim.seed if args.seed is None else args.seed
@@ -89,12 +160,13 @@ def main(argv: list[str] | None = None) -> int:
         for line in [*transport.describe(), *boxes.describe()]:
             print(f"sim_robot: {line}")
         print("READY", flush=True)
-        stats = run(
+        stats = run_cell(
             cell,
             transport,
             lockstep=args.lockstep,
             duration_s=args.duration,
             stopper=stopper,
+            replies=replies,
             on_cycle=boxes.after_cycle if boxes.boxes else None,
         )
     finally:
@@ -105,12 +177,45 @@ def main(argv: list[str] | None = None) -> int:
         if recorder is not None and args.truth is not None:
             recorder.save(args.truth, cell)
             print(f"sim_robot: ground truth in {args.truth}", flush=True)
+    summary = replies.summary()
+    if args.stats is not None:
+        _write_json(args.stats, summary)
+    missed = {name: arm["missed_replies"] for name, arm in summary["arms"].items()}
     rej = {a.name: a.motion.rejected for a in cell.arms if a.motion.rejected}
     print(
         f"sim_robot: stopped after {stats.cycles} cycles ({cell.t:.3f} s simulated,"
         f" {stats.wall_s:.3f} s wall), overruns {stats.overruns},"
         f" busy {stats.busy_s:.3f} s, lockstep timeouts {stats.lockstep_timeouts}, drops {drops},"
-        f" rejected {rej}",
+        f" rejected {rej}, missed replies {missed}",
         flush=True,
     )
     return 0
+
+
+def _write_json(path: Path, data: object) -> None:
+    """Whole or not at all: a reader never sees half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def _warn_if_daemon_part_broken(path: Path) -> None:
+    """The sim only needs [cell] and [sim]; a broken daemon part is worth a warning, no more."""
+    from forceplan.service.config import ConfigError, load_experiment
+
+    try:
+        load_experiment(path)
+    except ConfigError as exc:
+        message = " ".join(str(exc).split())
+        print(f"{PROG}: warning: the daemon will refuse this file: {message}", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(prog=PROG, description=__doc__.split("\n")[0])
+    parser.add_argument("--version", action="version", version=f"forceplan {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error, not only its line"
+    )
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    return guard(PROG, lambda: run(args), debug=args.debug)

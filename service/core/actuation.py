@@ -16,6 +16,7 @@ import pinocchio as pin
 from forceplan.service.config import SafetyConfig
 from forceplan.service.core.kinematics import ArmKinematics
 from forceplan.service.core.robot import ArmTarget, FloatArray
+from forceplan.service.core.rotations import quaternion_wxyz
 from forceplan.service.core.sensing import ArmState
 from forceplan.service.core.supervisor import Supervisor
 
@@ -107,7 +108,7 @@ class ArmActuator:
             joints=self.q_d.copy(),
             joint_speeds=self._qd_ff,
             position=self.x_d.copy(),
-            quaternion=_quaternion(self.R_d),
+            quaternion=quaternion_wxyz(self.R_d),
             cartesian_speeds=np.concatenate((self.velocity, np.zeros(3))),
         )
 
@@ -120,9 +121,3 @@ class ArmActuator:
         except np.linalg.LinAlgError:
             return None
         return np.asarray(speeds, dtype=float) if bool(np.all(np.isfinite(speeds))) else None
-
-
-def _quaternion(R: FloatArray) -> FloatArray:
-    quat = pin.Quaternion(R)
-    quat.normalize()
-    return np.array([quat.w, quat.x, quat.y, quat.z])

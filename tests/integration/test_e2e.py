@@ -48,6 +48,8 @@ def _demo(out: Path, *extra: str) -> dict[str, dict[str, Any]]:
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "paper" in result.stdout  # the Table-1-style comparison was printed
+    assert "100 %" in result.stdout and "rob1: done" in result.stdout  # the bar's final state
+    assert "covers: phase track" in result.stdout and "caveat" not in result.stdout
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["experiment"] == "exp1"
     assert metrics["outer_rate_hz"] == 25
@@ -198,7 +200,12 @@ def test_pose_targets_with_speed_feedforward_track_as_well(tmp_path: Path) -> No
     table = read_recording(tmp_path / "run" / "run.mcap").cycles["rob1"]
     e, e_fz = exp1_indexes(table)
     assert float(np.ptp(table.t[table.state == "track"])) > 14.0
-    assert e.rmse < 0.5  # mm
+    # e is measured against the drawn plane; the sim's real one ([sim.truth]) is this far off
+    surface = load_experiment(config).cell.surface
+    assert surface is not None
+    moved = tomllib.loads(text)["sim"]["truth"]["surface_error"]["xyz"]
+    offset_mm = 1e3 * abs(float(np.array(surface.normal) @ np.array(moved)))
+    assert e.rmse < 0.5 + offset_mm  # mm
     assert e_fz.rmse < 0.5  # N
 
 

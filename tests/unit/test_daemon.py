@@ -71,6 +71,12 @@ class MemoryLink:
         return None
 
 
+def _arm(daemon: Daemon) -> ArmCycle:
+    arm = daemon.cell.arms["rob1"]
+    assert isinstance(arm, ArmCycle)
+    return arm
+
+
 class FailingRobotLink(MemoryLink):
     """A MemoryLink whose robot fails from robot time `at` on: it goes silent for
     `silent_polls` of the daemon's polls, or it reports an MCI error (mode ERROR) from then on.
@@ -100,12 +106,6 @@ class FailingRobotLink(MemoryLink):
         if self.mci_error:
             self.robot.mode = RobotMode.ERROR
         return await super().next_state(timeout)
-
-
-def _arm(daemon: Daemon) -> ArmCycle:
-    arm = daemon.cell.arms["rob1"]
-    assert isinstance(arm, ArmCycle)
-    return arm
 
 
 def _daemon(
