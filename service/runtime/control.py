@@ -5,8 +5,8 @@ Accepted commands that alter a run (pause, resume, set-force, load-task, start, 
 identify-load) are logged and handed to `on_event` for the recording; refusals are logged,
 rate-limited. Identified loads are kept per arm (in `status`, and carried over to the arms a
 loaded task brings).
-Authority stays with the daemon: a loaded task brings its own `[task]` and `[controller]`
-only; the cell and the safety limits are the daemon's own and cannot be changed over the wire.
+Authority stays with the daemon: a loaded task brings its own `[task]` only; the cell, the
+safety limits and the controller's gains are the daemon's own and cannot change over the wire.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from forceplan.adapters.cellfile import CellConfig, ConfigError, FileModel, parse_toml, validate
-from forceplan.service.config import ExperimentConfig, SafetyConfig
+from forceplan.service.config import ControllerConfig, ExperimentConfig, SafetyConfig
 from forceplan.service.core.cell import Cell, make_cell
 from forceplan.service.core.cycle import CommandRefused
 from forceplan.service.core.identify import LoadIdentResult
@@ -107,7 +107,9 @@ class CellControl:
             self.cell.use_load(result)
 
     def _merged(self, toml_text: str) -> ExperimentConfig:
-        """The daemon's config with the new file's [task] (and [controller], if given)."""
+        """The daemon's config with the new file's [task]. The cell, the limits and the
+        controller (gains commissioned against the contact's stiffness: a gain read in the
+        wrong unit is 1000× too large) are the daemon's own; a file may repeat them, unchanged."""
         source = self.config.source
         try:
             data = parse_toml(toml_text, "load_task")
@@ -116,7 +118,8 @@ class CellControl:
         if "task" not in data:
             raise CommandRefused("the file has no [task]")
         own = self.config.model_dump(exclude={"source", "text"})
-        for table, model in (("cell", CellConfig), ("safety", SafetyConfig)):
+        tables = (("cell", CellConfig), ("safety", SafetyConfig), ("controller", ControllerConfig))
+        for table, model in tables:
             if table in data and not _same(model, data[table], getattr(self.config, table)):
                 raise CommandRefused(
                     f"[{table}] is the daemon's own configuration and cannot be changed over "
@@ -126,8 +129,6 @@ class CellControl:
         if extra:
             raise CommandRefused(f"unknown tables in the task file: {sorted(extra)}")
         merged = {**own, "task": {**data["task"], "autostart": False}, "text": toml_text}
-        if "controller" in data:
-            merged["controller"] = data["controller"]
         try:
             return validate(ExperimentConfig, {**merged, "source": source}, "load_task")
         except ConfigError as exc:

@@ -275,3 +275,13 @@ def test_mci_error_mid_track_faults_on_that_robot_cycle_and_holds(tmp_path: Path
     assert table.state[last] == "fault"
     assert np.array_equal(table.q_d[last], table.q[last])
     assert _arm(daemon).counters["faults"] == 1
+
+
+def test_a_loaded_task_cannot_change_the_gains(tmp_path: Path) -> None:
+    """The paper's gains read as m/N (1000× too large) diverge on a 1e5 N/m contact: gains
+    are commissioned with the daemon's file, not sent over the wire."""
+    daemon, _ = _daemon(_config(), tmp_path)
+    wild = CONFIG.read_text().replace("ki = 3.0e-5", "ki = 0.03")
+    with pytest.raises(CommandRejected, match=r"\[controller\] is the daemon's own"):
+        daemon.control.load_task(wild)
+    assert daemon.config.controller.ki == 3.0e-5
