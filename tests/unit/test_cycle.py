@@ -95,7 +95,8 @@ def test_lost_force_signal_in_contact_retracts_and_faults() -> None:
     robot.force_valid = False
     robot.run(5.0)
     assert robot.controller.supervisor.state is State.FAULT
-    assert "force signal" in (robot.controller.supervisor.fault_reason or "")
+    # The robot's state names no problem of its own, so the reason is the bare watchdog's.
+    assert robot.controller.supervisor.fault_reason == "force signal lost or stale"
     assert robot.controller.counters["force_missing"] > 0
 
 

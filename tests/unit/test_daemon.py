@@ -247,7 +247,7 @@ def test_robot_silence_mid_track_faults_and_retracts_when_feedback_returns(
     assert link.failed_at is not None
     assert lost.t == pytest.approx(link.failed_at - 0.004)  # the last state before silence
     assert back.t == pytest.approx(link.failed_at + 0.5)  # the robot's clock ran on 0.5 s
-    assert "feedback lost" in back.detail
+    assert back.detail == "feedback back: robot feedback lost (watchdog)"
     assert np.linalg.norm(link.robot.contact_force_world()) == 0.0  # off the surface
     assert _arm(daemon).supervisor.fault_reason == "robot feedback lost (watchdog)"
     assert _arm(daemon).counters["faults"] == 1  # one fault, its retract is part of it
