@@ -64,6 +64,9 @@ def test_stop_in_track_retracts_first_then_is_done() -> None:
         (State.RETRACT, State.DONE, "retracted"),
     ]
     assert np.linalg.norm(robot.contact_force_world()) == 0.0
+    cell.start()  # a stop taken is spent: it does not block the next start
+    robot.run(0.1)
+    assert _state(arm) is State.APPROACH
 
 
 def test_stop_acknowledges_a_fault_and_a_start_clears_its_reason() -> None:
