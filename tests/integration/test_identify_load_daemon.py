@@ -102,9 +102,11 @@ def test_identify_load_on_the_sim_finds_the_true_tool(tmp_path: Path) -> None:
     recording = read_recording(out / "run.mcap")
     events = [(e.t, e.kind, e.detail) for e in recording.events if e.arm == "rob1"]
     kinds = [kind for _, kind, _ in events]
-    assert kinds[-3:] == ["idle->identify", "identify->idle", "load_identified"], kinds
-    t_begin, t_end = events[-3][0], events[-2][0]
-    assert events[-2][2].startswith("load identified: 1.3")  # the transition's reason
+    # (a shutdown's "idle->done" may follow: the daemon is stopped once the result is read)
+    i = kinds.index("idle->identify")
+    assert kinds[i : i + 3] == ["idle->identify", "identify->idle", "load_identified"], kinds
+    t_begin, t_end = events[i][0], events[i + 1][0]
+    assert events[i + 1][2].startswith("load identified: 1.3")  # the transition's reason
     print(f"identified {load} in {t_end - t_begin:.1f} s of robot time")
     table = recording.cycles["rob1"]
     before = (table.t > t_begin - 0.5) & (table.t < t_begin)
