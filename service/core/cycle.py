@@ -110,6 +110,14 @@ class ArmCycle:
     def request_identify(self, tilt: float) -> None:
         self._identify_tilt = tilt
 
+    @property
+    def start_pending(self) -> bool:
+        return self._start_requested
+
+    @property
+    def identify_pending(self) -> bool:
+        return self._identify_tilt is not None
+
     def request_stop(self) -> None:
         self._stop_requested = True
 
@@ -290,6 +298,9 @@ class CellController:
 
     def start(self) -> None:
         check_startable(self.arms)
+        for name, arm in self.arms.items():
+            if arm.identify_pending:  # accepted, taken at the next outer step
+                raise CommandRefused(f"{name} is busy ({State.IDENTIFY})")
         for arm in self.arms.values():
             arm.request_start()
 
@@ -335,6 +346,8 @@ class CellController:
                 raise CommandRefused(f"{name} is faulted ({reason}); stop to acknowledge first")
             if arm.state not in (State.IDLE, State.DONE):
                 raise CommandRefused(f"{name} is {arm.state}: identify the load when idle or done")
+            if arm.start_pending:
+                raise CommandRefused(f"{name} is about to start its task: stop first")
         for arm in self.arms.values():
             arm.request_identify(tilt)
 

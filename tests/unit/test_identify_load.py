@@ -135,12 +135,17 @@ def test_refusals_name_the_reason_and_change_nothing() -> None:
     with pytest.raises(CommandRefused, match="faulted"):
         cell.identify_load()
     assert arm.task.load is None and arm.sensing.wrench.tool.mass == 1.0
+    autostart, _ = _cell(_config())  # its start is taken at the first outer step
+    with pytest.raises(CommandRefused, match="about to start"):
+        autostart.identify_load()
 
 
 def test_stop_drops_an_identification_under_way() -> None:
     cell, robot = _cell()
     arm = cell.arms["rob1"]
     cell.identify_load()
+    with pytest.raises(CommandRefused, match=r"busy \(identify\)"):
+        cell.start()  # accepted, not yet taken: the task cannot start behind it
     robot.run(3.0)
     assert arm.state is State.IDENTIFY
     with pytest.raises(CommandRefused, match=r"busy \(identify\)"):
