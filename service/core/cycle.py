@@ -160,7 +160,6 @@ class ArmCycle:
             return
         self.pending_retract = state in IN_CONTACT or state is State.RETRACT
         self.counters["faults"] += 1
-        self.supervisor.fault_reason = "robot feedback lost (watchdog)"
         self.task.enter(Holding(State.FAULT), "robot feedback lost (watchdog)", self.last_t)
 
     def _follow_session(self, s: ArmState) -> None:
