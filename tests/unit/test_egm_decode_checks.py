@@ -115,8 +115,10 @@ def test_the_error_text_is_the_reason_then_the_detail() -> None:
     ],
 )
 def test_a_bad_encoding_is_called_truncated_or_not_protobuf(data: bytes, why: str) -> None:
-    for fn in DECODERS:
-        assert _error(fn, data).reason == why, fn.__name__
+    for fn, name in ((decode_robot, "EgmRobot"), (decode_sensor, "EgmSensor")):
+        error = _error(fn, data)
+        assert error.reason == why, name
+        assert error.detail.startswith(f"{name} ({len(data)} bytes): "), error.detail
 
 
 def test_bytearray_and_memoryview_decode_like_bytes() -> None:
@@ -426,6 +428,10 @@ def test_a_missing_required_field_is_named_with_its_path() -> None:
     m.feedBack.cartesian.pos.x = m.feedBack.cartesian.pos.z = 0.0  # y missing
     error = _error(decode_robot, m.SerializePartialToString())
     assert (error.reason, error.detail) == ("missing_field", "EgmRobot: feedBack.cartesian.pos.y")
+    m.feedBack.cartesian.pos.Clear()  # all three missing: all three named
+    assert _error(decode_robot, m.SerializePartialToString()).detail == (
+        "EgmRobot: feedBack.cartesian.pos.x, feedBack.cartesian.pos.y, feedBack.cartesian.pos.z"
+    )
 
 
 def test_forty_rapid_numbers_are_accepted_from_the_sensor_too() -> None:
@@ -512,6 +518,8 @@ def test_the_robot_pose_takes_the_quaternion_over_euler_and_euler_when_alone() -
     s = math.sqrt(0.5)
     assert_close(out.planned_quaternion, [s, 0.0, 0.0, s], atol=1e-12)
     assert_close(out.planned_position, [0.001, 0.002, 0.003])
+    _set_orient(m.planned.cartesian.orient, 1.0)  # now both: the planned pose is orient too
+    assert_close(decode_robot(m.SerializeToString()).planned_quaternion, [1.0, 0.0, 0.0, 0.0])
 
 
 def test_a_near_unit_quaternion_is_normalised_on_every_component() -> None:

@@ -128,6 +128,12 @@ def test_plain_python_numbers_encode_like_float_arrays() -> None:
     )
     as_python = SensorCommand(seqno=1, joints=[0, 1, 0, 0, -1, 0], position=(1, 2, 3))  # type: ignore[arg-type]  # deliberately not arrays
     assert encode_sensor(as_python) == encode_sensor(as_arrays)
+    other_dtypes = SensorCommand(
+        seqno=1,
+        joints=np.array([0, 1, 0, 0, -1, 0]),  # int64
+        position=np.array([1.0, 2.0, 3.0], dtype=np.float32),
+    )
+    assert encode_sensor(other_dtypes) == encode_sensor(as_arrays)
 
 
 # --------------------------------------------------------------------------- bad values by name
