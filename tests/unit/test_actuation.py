@@ -87,6 +87,8 @@ def test_a_short_move_is_taken_as_is_and_a_long_one_is_cut(config: ExperimentCon
     assert act.move(_reference(far, state.R), 0.04) is None
     assert act.x_d == pytest.approx(near + np.array([0.0, 0.0, 0.002]), abs=1e-12)
     assert counters["reference_rate_limited"] == 1
+    act.move(_reference(far, state.R), 0.04)  # still 8 mm away: cut again, counted again
+    assert counters["reference_rate_limited"] == 2
 
 
 def test_a_zero_dt_still_moves_at_the_speed_limit_for_a_millisecond(
