@@ -56,6 +56,7 @@ class PlaneContact:
         self.mu = cfg.friction_mu
         self.eps2 = cfg.friction_v_eps**2
         self.r = tip_radius
+        self._n: tuple[float, float, float] = tuple(self.normal.tolist())
         self._offset = float(self.normal @ self.point) + tip_radius
 
     def gap(self, p_tcp: F64, z_tool: F64) -> float:
@@ -72,21 +73,31 @@ class PlaneContact:
         """(force on the tool [N], application point) in the base frame, or None."""
         if not self.enabled:
             return None
-        g = self.gap(p_tcp, z_tool)
+        # In floats: numpy on 3-vectors costs 1-2 µs a call (np.cross ~25), and this runs at
+        # the physics rate whenever the tip is in contact.
+        nx, ny, nz = self._n
+        r = self.r
+        tx, ty, tz = p_tcp.tolist()
+        zx, zy, zz = z_tool.tolist()
+        fx, fy, fz = p_flange.tolist()
+        vx, vy, vz = v_flange.tolist()
+        wx, wy, wz = w_flange.tolist()
+        g = nx * (tx - r * zx) + ny * (ty - r * zy) + nz * (tz - r * zz) - self._offset
         if g >= 0.0:
             return None
-        n = self.normal
-        pc = p_tcp - self.r * z_tool - self.r * n  # deepest point of the sphere
-        vc = v_flange + np.cross(w_flange, pc - p_flange)
-        vn = float(n @ vc)
+        cx, cy, cz = tx - r * (zx + nx), ty - r * (zy + ny), tz - r * (zz + nz)  # deepest point
+        ax, ay, az = cx - fx, cy - fy, cz - fz
+        vcx, vcy, vcz = vx + wy * az - wz * ay, vy + wz * ax - wx * az, vz + wx * ay - wy * ax
+        vn = nx * vcx + ny * vcy + nz * vcz
         fn = self.k * (-g) - self.c * vn
         if fn <= 0.0:
             return None
-        f = fn * n
+        f = [fn * nx, fn * ny, fn * nz]
         if self.mu > 0.0:
-            vt = vc - vn * n
-            f = f - (self.mu * fn / math.sqrt(float(vt @ vt) + self.eps2)) * vt
-        return f, pc
+            utx, uty, utz = vcx - vn * nx, vcy - vn * ny, vcz - vn * nz
+            scale = self.mu * fn / math.sqrt(utx * utx + uty * uty + utz * utz + self.eps2)
+            f = [f[0] - scale * utx, f[1] - scale * uty, f[2] - scale * utz]
+        return np.array(f), np.array([cx, cy, cz])
 
 
 def true_plane(
