@@ -73,6 +73,11 @@ def kernel_drops(sock: socket.socket) -> int | None:
 _REPORTED_DROPS = frozenset({"foreign_address", "foreign_peer", "implausible"})
 
 
+def _expire(waiter: asyncio.Future[None]) -> None:
+    if not waiter.done():
+        waiter.set_result(None)
+
+
 class EgmClosedError(EgmError):
     """The endpoint was closed (raised by waits that can no longer complete)."""
 
@@ -99,7 +104,9 @@ class _Endpoint:
     def __init__(self) -> None:
         self._loop = asyncio.get_running_loop()
         self._transport: asyncio.DatagramTransport | None = None
-        self._wakeup = asyncio.Event()
+        # Waits on one future each, woken by the datagram callback, with a plain timer:
+        # an Event plus asyncio.timeout cost 2.5x as much per robot cycle.
+        self._waiters: list[asyncio.Future[None]] = []
         self._closed = False
         self._lost_future: asyncio.Future[None] = self._loop.create_future()
         self._count = 0  # values put in the latest-value slot
@@ -146,7 +153,12 @@ class _Endpoint:
 
     def _publish(self) -> None:
         self._count += 1
-        self._wakeup.set()
+        self._wake()
+
+    def _wake(self) -> None:
+        for waiter in self._waiters:
+            if not waiter.done():
+                waiter.set_result(None)
 
     @property
     def superseded(self) -> int:
@@ -159,18 +171,23 @@ class _Endpoint:
             self._superseded += self._count - self._returned - 1
             self._returned = self._count
             return True
+        if self._closed:
+            raise EgmClosedError("endpoint closed")
+        waiter: asyncio.Future[None] = self._loop.create_future()
+        self._waiters.append(waiter)
+        timer = None if timeout is None else self._loop.call_later(timeout, _expire, waiter)
         try:
-            async with asyncio.timeout(timeout):
-                while self._count == self._returned:
-                    if self._closed:
-                        raise EgmClosedError("endpoint closed")
-                    self._wakeup.clear()
-                    await self._wakeup.wait()
-        except TimeoutError:
-            # A loop that was stalled (a loaded machine) wakes with the datagram read and the
-            # timer expired in the same pass, and the timer may win: what arrived, arrived.
-            if self._count == self._returned:
-                return False
+            await waiter
+        finally:
+            if timer is not None:
+                timer.cancel()
+            self._waiters.remove(waiter)
+        # A loop that was stalled (a loaded machine) runs the datagram's callback and the
+        # timer in the same pass, and the timer may win: what arrived, arrived.
+        if self._count == self._returned:
+            if self._closed:
+                raise EgmClosedError("endpoint closed")
+            return False
         self._superseded += self._count - self._returned - 1
         self._returned = self._count
         return True
@@ -186,7 +203,7 @@ class _Endpoint:
         if exc is not None:
             logger.warning("egm: socket lost: %r", exc)
         self._closed = True
-        self._wakeup.set()
+        self._wake()
         if not self._lost_future.done():
             self._lost_future.set_result(None)
 
@@ -195,7 +212,7 @@ class _Endpoint:
         if self._closed:
             return
         self._closed = True
-        self._wakeup.set()
+        self._wake()
         if self._transport is not None:
             self._transport.close()
         else:  # pragma: no cover - close before bind finished
