@@ -3,7 +3,7 @@ daemon running exp1, in one run; both, and their ratio.
 
     .venv/bin/python bench/bench_reply_latency.py [--duration 600] [--rate 250]
         [--config configs/exp1_rigid_circle_long.toml] [--lockstep] [--out DIR]
-        [--pin] [--busy-poll]
+        [--pin] [--busy-poll] [--replay]
 
 The sim (`forceplan sim ... --stats FILE`, its own process) measures, per cycle, the time from
 sending its feedback to the arrival of the first reply (kernel receive timestamps), and the
@@ -18,6 +18,12 @@ are printed too.
 FORCEPLAN_RT_CPUS=1) on CPU 1: the sim on the other core, as a robot controller is another
 computer. `--busy-poll` runs the daemon with FORCEPLAN_RT_BUSY_POLL=1 (its loop never sleeps;
 the echo client stays a plain blocking receive).
+
+`--replay` adds run 3: the echo loop, but answering each feedback with the joints the daemon
+sent for that robot time in run 2 (from its recording). The echo leaves the arm at rest in free
+space, the replay drives it along the daemon's path into contact: the same sim doing the same
+physics, with a sensor side that costs what the echo costs. In lockstep, daemon against replay
+is what the daemon costs over the wire; replay against echo is what contact costs the sim.
 """
 
 from __future__ import annotations
@@ -36,7 +42,9 @@ import numpy as np
 from common import REPO, machine
 
 from forceplan.adapters.egm import egm_pb2 as pb
+from forceplan.adapters.egm.axes import to_abb_axes
 from forceplan.service.analysis.telemetry import read_recording
+from forceplan.service.config import load_experiment
 from forceplan.service.processes import drain_into
 from tests.harness import EgmProbe, spawn_sim
 from tests.integration.processes import running_cell
@@ -63,6 +71,37 @@ def _echo(sock: socket.socket, idle_s: float) -> int:
         n += 1
 
 
+def _replay(sock: socket.socket, idle_s: float, targets: dict[int, list[float]]) -> int:
+    """Like `_echo`, but answer the feedback of robot time tm (ms) with the joints (ABB axes,
+    degrees) the daemon sent for it, where it sent any: the sim then does the same physics as
+    under the daemon (contact included) while the sensor side costs what an echo costs."""
+    sock.settimeout(idle_s)
+    msg, out = pb.EgmRobot(), pb.EgmSensor()
+    out.header.mtype = pb.EgmHeader.MSGTYPE_CORRECTION
+    n = 0
+    while True:
+        try:
+            data, addr = sock.recvfrom(65536)
+        except TimeoutError:
+            return n
+        msg.ParseFromString(data)
+        out.header.seqno = n
+        del out.planned.joints.joints[:]
+        target = targets.get(msg.header.tm)
+        out.planned.joints.joints.extend(target or msg.feedBack.joints.joints)
+        sock.sendto(out.SerializeToString(), addr)
+        n += 1
+
+
+def replay_targets(recording: Path, coupled: bool) -> dict[int, list[float]]:
+    """The daemon's joint targets by the robot time (ms) of the feedback each answered."""
+    table = read_recording(recording).cycles["rob1"]
+    out = {}
+    for t, q_d in zip(table.t, table.q_d, strict=True):
+        out[round(t * 1000.0)] = np.degrees(to_abb_axes(q_d, j23_coupled=coupled)).tolist()
+    return out
+
+
 SIM_CPU, SENSOR_CPU = 0, 1  # with --pin
 
 
@@ -72,8 +111,16 @@ def _pin_to(cpu: int | None) -> None:
         os.sched_setaffinity(0, {cpu})
 
 
-def run_echo(config: Path, duration: float, stats: Path, lockstep: bool, pin: bool) -> str:
-    """The sim answered by the echo client; returns the sim's summary line."""
+def run_echo(
+    config: Path,
+    duration: float,
+    stats: Path,
+    lockstep: bool,
+    pin: bool,
+    targets: dict[int, list[float]] | None = None,
+) -> str:
+    """The sim answered by the echo client (or, given `targets`, the replay client); returns
+    the sim's summary line."""
     mode = ["--lockstep"] if lockstep else []
     everywhere = os.sched_getaffinity(0)
     with EgmProbe() as probe:
@@ -82,7 +129,10 @@ def run_echo(config: Path, duration: float, stats: Path, lockstep: bool, pin: bo
             config, probe.port, "--duration", str(duration), "--stats", str(stats), *mode
         )
         _pin_to(SENSOR_CPU if pin else None)
-        _echo(probe.sock, idle_s=3.0)
+        if targets is None:
+            _echo(probe.sock, idle_s=3.0)
+        else:
+            _replay(probe.sock, 3.0, targets)
         os.sched_setaffinity(0, everywhere)
         text, _ = proc.communicate(timeout=60)
     return text.strip().splitlines()[-1]
@@ -161,6 +211,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--pin", action="store_true", help="sim on CPU 0, sensor side on 1")
     parser.add_argument("--busy-poll", action="store_true", help="the daemon's loop polls")
+    parser.add_argument(
+        "--replay",
+        action="store_true",
+        help="a third run: the sim answered with the daemon's recorded targets (same physics)",
+    )
     args = parser.parse_args()
     realtime = {"FORCEPLAN_RT_CPUS": str(SENSOR_CPU)} if args.pin else {}
     if args.busy_poll:
@@ -190,11 +245,23 @@ def main() -> None:
         e, d = echo["reply_latency_us"][key], daemon["reply_latency_us"][key]
         ratios.append(f"{label} {d / e:.2f}" if e and d else f"{label} n/a")
     print(f"ratio daemon / echo: {'  '.join(ratios)}")
+    if args.replay:
+        coupled = load_experiment(args.config).cell.arms[0].j23_coupled
+        targets = replay_targets(out / "daemon" / "run.mcap", coupled)
+        replay_sum = run_echo(
+            args.config, args.duration, out / "replay.json", args.lockstep, args.pin, targets
+        )
+        replay = json.loads((out / "replay.json").read_text())["arms"]["rob1"]
+        _print("replay", replay)
     if args.lockstep:
         print(f"speed: echo {_speed(echo_sum)}, daemon {_speed(daemon_sum)}")
+        if args.replay:
+            print(f"speed: replay of the daemon's targets {_speed(replay_sum)}")
     print(_daemon_view(out / "daemon"))
     print(f"sim (echo):   {echo_sum}")
     print(f"sim (daemon): {daemon_sum}")
+    if args.replay:
+        print(f"sim (replay): {replay_sum}")
     print(f"files: {out}")
 
 
