@@ -32,8 +32,7 @@ from forceplan.service.baseline_config import critically_damped
 BASE = REPO / "configs" / "exp2_cooperative_insertion.toml"
 WORLDS = ("calibrated", "uncalibrated")
 RUN_TIMEOUT_S = 3600.0
-LOCKSTEP_TIMEOUT_S = 2.0  # s: as for exp1, a loaded machine cannot change a lockstep run
-FEEDBACK_TIMEOUT_S = 5.0
+FEEDBACK_TIMEOUT_S = 5.0  # s: as for exp1, a loaded machine cannot change a lockstep run
 # The baselines' tuning for the pads (docs/baselines.md, "On the two-arm cell"): the grasp sees
 # the two 20 kN/m pads in series, 10 kN/m, what the user believes.
 GRASP_STIFFNESS = 1.0e4  # N/m
@@ -57,7 +56,6 @@ def with_law(base: Path, out: Path, law: str) -> Path:
     data = tomllib.loads(base.read_text())
     data["cell"]["urdf"] = str((base.parent / data["cell"]["urdf"]).resolve())
     data["controller"].update(law_tables(law))
-    data["sim"]["lockstep_timeout_s"] = LOCKSTEP_TIMEOUT_S
     data["safety"]["feedback_timeout"] = FEEDBACK_TIMEOUT_S
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(tomli_w.dumps(data))

@@ -47,10 +47,9 @@ SLOW_APPROACH = 0.001  # m/s, "uncalibrated-slow": a quarter of exp1's 4 mm/s de
 DESIGNED_APPROACH = {"approach_speed": 0.02, "contact_speed": 0.0005, "slow_band": 0.008}
 ESTIMATION = {"enabled": True, "adapt_gains": True}
 RUN_TIMEOUT_S = 1200.0
-# Wall-clock timeouts raised in every copy so that a loaded machine cannot change a run (the
-# sim would advance without the daemon's reply, the daemon fault on a starved sim): in
-# lockstep the figures then depend only on the file and the seed.
-LOCKSTEP_TIMEOUT_S = 2.0
+# The daemon's watchdog raised in every copy above the sim's lockstep stall wait (2 s), so that
+# a loaded machine cannot change a run (the daemon would fault on a starved sim): in lockstep
+# the figures then depend only on the file and the seed.
 FEEDBACK_TIMEOUT_S = 5.0
 
 
@@ -73,7 +72,6 @@ def with_law(
     data = tomllib.loads(base.read_text())
     data["cell"]["urdf"] = str((base.parent / data["cell"]["urdf"]).resolve())
     data["controller"]["law"] = law
-    data["sim"]["lockstep_timeout_s"] = LOCKSTEP_TIMEOUT_S
     data["safety"]["feedback_timeout"] = FEEDBACK_TIMEOUT_S
     if descent == "slow":
         data["task"]["approach"]["approach_speed"] = SLOW_APPROACH

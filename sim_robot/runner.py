@@ -5,7 +5,9 @@ feedback (same cycle, one channel per arm), then wait:
 - real time: until the next absolute deadline t0 + k·cycle (no drift; if more than 10 cycles
   behind, the schedule is re-based and the overrun counted);
 - lockstep: until every arm's channel has received a datagram since its feedback was sent,
-  or `lockstep_timeout_s` of wall time has passed (then the cycle advances anyway). For the
+  or `lockstep_timeout_s` of wall time has passed (then the cycle advances anyway; for an arm
+  that answered every cycle since its first reply, `lockstep_stall_s`: a stalled sensor on a
+  loaded machine does not change the run, a silent one costs one long wait). For the
   first `lockstep_spin_s` it busy-polls the sockets instead of sleeping in select: on a VM an
   idle vCPU takes ~100–200 µs to wake, more than a whole simulated cycle costs. An arm whose
   sensor left `SILENT_CYCLES` cycles in a row unanswered is not waited for until it answers
@@ -111,9 +113,9 @@ def run(
             break
         # ------------------------------------------------------------- wait
         if lockstep and io.answering():
-            if not io.wait_for_replies(
-                cell.cfg.sim.lockstep_spin_s, cell.cfg.sim.lockstep_timeout_s
-            ):
+            sim = cell.cfg.sim
+            timeout = sim.lockstep_stall_s if io.in_streak() else sim.lockstep_timeout_s
+            if not io.wait_for_replies(sim.lockstep_spin_s, timeout):
                 stats.lockstep_timeouts += 1
             io.count_silence()
         elif lockstep:  # nobody answers: real time until somebody does
@@ -168,6 +170,7 @@ class _Io:
         self.pending: list[Command | None] = [None] * n
         self.replied = [False] * n
         self.unanswered = [0] * n  # lockstep: cycles in a row without a reply, per arm
+        self.answered_once = [False] * n
 
     def stopping(self) -> bool:
         return self.stopper is not None and self.stopper.stop
@@ -184,6 +187,13 @@ class _Io:
 
     def answering(self) -> bool:
         return any(n < SILENT_CYCLES for n in self.unanswered)
+
+    def in_streak(self) -> bool:
+        """Some arm answered every cycle since it first answered: a late reply from it is a
+        stalled sensor (a loaded machine), not a silent one."""
+        return any(
+            once and n == 0 for once, n in zip(self.answered_once, self.unanswered, strict=True)
+        )
 
     def count_silence(self) -> None:
         self.unanswered = [
@@ -236,7 +246,7 @@ class _Io:
             if cmd is not None:
                 self.pending[i] = cmd
             if got.replied[i]:
-                self.replied[i] = True
+                self.replied[i] = self.answered_once[i] = True
         replies = self.replies
         if replies is None:
             return

@@ -24,10 +24,9 @@ K_SIM = 1.0e5  # N/m, exp1's [sim.contact] stiffness, also the position law's de
 
 def _config(tmp_path: Path, law: str, truth: dict[str, Any] | None = None) -> Path:
     """exp1 with `law`, a DURATION_S task, and [sim.truth] replaced by `truth` if given. The
-    wall-clock timeouts are raised so that a loaded machine cannot fault the run (the sim's
-    lockstep wait for a reply, the daemon's feedback watchdog)."""
+    daemon's feedback watchdog is raised above the sim's lockstep stall wait (2 s) so that a
+    loaded machine cannot fault the run."""
     data = tomllib.loads(EXP1.read_text())
-    data["sim"]["lockstep_timeout_s"] = 2.0
     data["safety"]["feedback_timeout"] = 5.0
     data["cell"]["urdf"] = str((EXP1.parent / data["cell"]["urdf"]).resolve())
     data["controller"]["law"] = law

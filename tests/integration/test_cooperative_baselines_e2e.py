@@ -32,7 +32,6 @@ def _config(tmp_path: Path, controller: dict[str, Any]) -> Path:
     data["controller"].update(controller)
     data["task"]["duration"] = DURATION_S
     data["task"]["stages"] = data["task"]["stages"][:1]
-    data["sim"]["lockstep_timeout_s"] = 2.0  # a loaded machine cannot change the run
     path = tmp_path / f"exp3_{controller['law']}.toml"
     path.write_text(tomli_w.dumps(data))
     return path

@@ -256,6 +256,28 @@ def test_lockstep_is_deterministic(make_sim: Any) -> None:
     assert np.array_equal(runs[0], runs[1])
 
 
+def test_lockstep_waits_for_a_stalled_sensor_and_not_for_a_silent_one(make_sim: Any) -> None:
+    """A sensor that answered every cycle is waited for up to `lockstep_stall_s` (2 s): a
+    0.8 s stall (4x `lockstep_timeout_s`) changes nothing. One that goes silent costs that
+    wait once, a short one for the next few cycles, then the sim keeps real time."""
+    sim = make_sim(None, "--lockstep")
+    fb = sim.first()
+    for _ in range(20):
+        sim.probe.send(joints=fb.joints)
+        fb = sim.next()
+    assert sim.probe.recv(timeout=0.8) is None, "the sim advanced without the reply"
+    sim.probe.send(joints=fb.joints)
+    after = sim.next()
+    assert after.seqno == fb.seqno + 1
+    silent_from = after.seqno
+    assert sim.probe.recv(timeout=1.5) is None, "the sim did not wait for a sensor in a streak"
+    later = [sim.probe.recv(timeout=5.0) for _ in range(100)]  # 2 s + 4 x 0.2 s, then 4 ms each
+    assert all(fb is not None for fb in later), "a silent sensor stopped the sim"
+    assert later[-1] is not None and later[-1].seqno >= silent_from + 100
+    out = sim.finish()
+    assert "lockstep timeouts 5," in out, out  # the silent sensor's 1 + 4, not the stall
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_exit_cleanly(make_sim: Any, sig: signal.Signals) -> None:
     sim = make_sim(None)
