@@ -32,7 +32,7 @@ from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
 from forceplan.service.runtime.load_results import event_detail, write_tool_toml
 from forceplan.service.runtime.progress import ProgressLines
-from forceplan.service.runtime.rt import RealtimeOptions, busy_poll, prepare
+from forceplan.service.runtime.rt import Collector, RealtimeOptions, busy_poll, prepare
 from forceplan.service.runtime.task_files import TaskFiles, exit_line, task_meta
 
 log = logging.getLogger("forceplan.daemon")
@@ -84,6 +84,7 @@ class Daemon:
         self._shutdown_robot_t: float | None = None
         self._ran_task = False
         self._recorder: Recorder | None = None
+        self._collector = Collector(False, 0.0)  # until the loop's start-up is over
         self._task_files = TaskFiles()
         self._robot_t = 0.0  # robot time of the newest step
         self._progress = ProgressLines()
@@ -128,6 +129,7 @@ class Daemon:
                 self._recorder = recorder
                 realtime = RealtimeOptions.from_environ(os.environ)
                 prepare(realtime)  # GC frozen, RT if granted
+                self._collector = Collector(realtime.freeze_gc, time.monotonic())
                 spinner = asyncio.create_task(busy_poll()) if realtime.busy_poll else None
                 self._announce_ready()
                 try:
@@ -135,6 +137,7 @@ class Daemon:
                 finally:
                     if spinner is not None:
                         spinner.cancel()
+                    self._collector.close()
                     recording = self._task_files.status(recorder)
                     self._recorder = None
         finally:
@@ -202,6 +205,7 @@ class Daemon:
                 self._begin_shutdown()
                 if not have_feedback:
                     return
+            self._collector.after_cycle(self.cell.resting, time.monotonic())
             states = await self._next_states(timeout if have_feedback else 0.25)
             received = time.perf_counter()
             self._record_link_events(recorder)

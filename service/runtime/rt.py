@@ -5,8 +5,10 @@ models are built and the links, the recorder and zenoh are up:
 
 - garbage collector: one full collection, then ``gc.freeze()`` (everything alive after
   start-up moves to the permanent generation, which later collections do not traverse), and
-  no automatic full collections (generation-2 threshold out of reach); the young generations
-  still collect as usual. ``collect_when_idle()`` runs the full collection between tasks.
+  no automatic collections at all: a young collection (up to 1.3 ms measured for generation
+  1) would otherwise fall wherever an allocation trips it, between a feedback's arrival and
+  its reply. ``Collector.after_cycle`` runs them instead once the reply is sent, on the same
+  thresholds, and the full collection when the cell rests (between tasks).
 - ``sys.setswitchinterval``: how long the loop waits for the GIL held by another thread (a
   zenoh callback) before it forces a switch (Python's default 5 ms is more than a cycle).
 - optional, when the user grants it (``FORCEPLAN_RT_*``, see ``RealtimeOptions``):
@@ -38,11 +40,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
-__all__ = ["RealtimeOptions", "busy_poll", "collect_when_idle", "prepare"]
+__all__ = ["Collector", "RealtimeOptions", "busy_poll", "prepare"]
 
 log = logging.getLogger("forceplan.rt")
 
 NO_FULL_COLLECTIONS: Final = 1 << 30  # generation-2 threshold: never reached
+# At rest (no task, nothing owed) a full collection at most this often: tens of ms, while the
+# robot holds still. A daemon that runs for weeks never lets cyclic garbage pile up.
+FULL_AT_REST_PERIOD_S: Final = 60.0
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4  # Linux <sys/mman.h>
 
 
@@ -158,18 +163,44 @@ def _freeze_gc() -> str:
     gc.freeze()
     gen0, gen1, _ = gc.get_threshold()
     gc.set_threshold(gen0, gen1, NO_FULL_COLLECTIONS)
+    gc.disable()
     ms = (time.perf_counter() - start) * 1e3
     return (
-        f"gc: {gc.get_freeze_count()} start-up objects frozen ({ms:.0f} ms),"
-        f" no automatic full collections"
+        f"gc: {gc.get_freeze_count()} start-up objects frozen ({ms:.0f} ms), no automatic"
+        f" collections (the loop collects after each reply, and the whole heap at rest)"
     )
 
 
-def collect_when_idle() -> float:
-    """A full collection (between tasks, when a pause costs nothing); its duration, s."""
-    start = time.perf_counter()
-    gc.collect()
-    return time.perf_counter() - start
+class Collector:
+    """The collections the interpreter no longer triggers by itself (``prepare`` with
+    ``freeze_gc``), at the one point of a cycle where a pause costs no latency: after the
+    reply is sent. Without ``freeze_gc`` it does nothing and Python collects as usual."""
+
+    def __init__(self, enabled: bool, now: float) -> None:
+        self.enabled = enabled
+        self._last_full = now
+        self.young = 0
+        """Young collections run."""
+        self.full = 0
+        """Full collections run (at rest)."""
+
+    def after_cycle(self, resting: bool, now: float) -> None:
+        if not self.enabled:
+            return
+        gen0, gen1, _ = gc.get_threshold()
+        count0, count1, _ = gc.get_count()
+        if count0 >= gen0:  # what the interpreter would have done at its next allocation
+            gc.collect(1 if count1 >= gen1 else 0)
+            self.young += 1
+        if resting and now - self._last_full >= FULL_AT_REST_PERIOD_S:
+            gc.collect()
+            self._last_full = now
+            self.full += 1
+
+    def close(self) -> None:
+        """The interpreter collects by itself again (a daemon run inside a longer process)."""
+        if self.enabled:
+            gc.enable()
 
 
 def _pin(cpus: frozenset[int]) -> str:

@@ -16,10 +16,32 @@ from forceplan.service.runtime.rt import RealtimeOptions, busy_poll
 from tests.integration.processes import REPO
 
 PROBE = """
-import gc, json, os, sys
-from forceplan.service.runtime.rt import RealtimeOptions, collect_when_idle, prepare
+import gc, json, os, sys, weakref
+from forceplan.service.runtime.rt import Collector, RealtimeOptions, prepare
 junk = [[i] for i in range(10000)]
 lines = prepare(RealtimeOptions.from_environ(os.environ))
+enabled_after_prepare = gc.isenabled()
+
+class Node:
+    pass
+
+def pair():
+    a, b = Node(), Node()
+    a.other, b.other = b, a  # a cycle: once dropped, freed by a collection only
+    return a
+
+collector = Collector(not enabled_after_prepare, now=0.0)
+young = weakref.ref(pair())
+alive = [Node() for _ in range(gc.get_threshold()[0] + 10)]  # past generation 0's threshold
+collector.after_cycle(resting=False, now=1.0)
+young_freed = young() is None
+held = pair()
+gc.collect(1)  # held: now in the oldest generation, where only a full collection looks
+old = weakref.ref(held)
+del held
+collector.after_cycle(resting=False, now=100.0)  # in a task: no full collection
+kept_in_task = old() is not None
+collector.after_cycle(resting=True, now=100.0)  # at rest, 60 s after the last
 print(json.dumps({
     "lines": lines,
     "threshold": gc.get_threshold(),
@@ -27,7 +49,12 @@ print(json.dumps({
     "interval": sys.getswitchinterval(),
     "affinity": sorted(os.sched_getaffinity(0)),
     "policy": os.sched_getscheduler(0),
-    "idle_s": collect_when_idle(),
+    "enabled_after_prepare": enabled_after_prepare,
+    "young_freed": young_freed,
+    "kept_in_task": kept_in_task,
+    "old_freed_at_rest": old() is None,
+    "collections": [collector.young, collector.full],
+    "enabled_after_close": (collector.close(), gc.isenabled())[1],
 }))
 """
 
@@ -52,7 +79,21 @@ def test_defaults_freeze_the_gc_and_stop_full_collections() -> None:
     assert isinstance(got["frozen"], int) and got["frozen"] > 10000
     assert got["interval"] == pytest.approx(1e-3)
     assert got["policy"] == os.SCHED_OTHER  # nothing asked: normal scheduling
-    assert isinstance(got["idle_s"], float) and got["idle_s"] >= 0.0
+
+
+def test_the_loop_collects_young_garbage_after_a_cycle_and_the_rest_only_at_rest() -> None:
+    got = _run({})
+    assert got["enabled_after_prepare"] is False  # no collection falls inside a step
+    assert got["young_freed"] is True
+    assert got["kept_in_task"] is True and got["old_freed_at_rest"] is True
+    assert got["collections"] == [1, 1]
+    assert got["enabled_after_close"] is True
+
+
+def test_without_freezing_python_collects_as_usual() -> None:
+    got = _run({"FORCEPLAN_RT_GC": "0"})
+    assert got["enabled_after_prepare"] is True
+    assert got["collections"] == [0, 0] and got["old_freed_at_rest"] is False
 
 
 def test_privileged_steps_apply_or_say_why_not() -> None:
