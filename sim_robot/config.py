@@ -93,9 +93,9 @@ class SimConfig(FileModel):
     # lockstep: advance anyway after this long without a reply; well under the daemon's 0.5 s
     # feedback watchdog, so a lost reply never starves the daemon into a fault
     lockstep_timeout_s: float = Field(default=0.2, gt=0.0)
-    # lockstep: the wait for the reply of a sensor that answered every cycle since its first
-    # reply. A sensor stalled by a loaded machine is waited for, so the seeded run stays the
-    # same; a daemon in lockstep needs a feedback watchdog longer than this (the demo: 5 s).
+    # lockstep: the wait for the reply of a sensor that answered each of its last 10 cycles.
+    # A sensor stalled by a loaded machine is waited for, so the seeded run stays the same; a
+    # daemon in lockstep needs a feedback watchdog longer than this (the demo: 5 s).
     lockstep_stall_s: float = Field(default=2.0, gt=0.0)
     lockstep_spin_s: float = Field(default=0.002, ge=0.0)  # lockstep: busy-poll this long first
     sensor_host: str = "127.0.0.1"  # the service's address (port: [[cell.arms]].egm_port)

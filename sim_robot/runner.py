@@ -6,7 +6,7 @@ feedback (same cycle, one channel per arm), then wait:
   behind, the schedule is re-based and the overrun counted);
 - lockstep: until every arm's channel has received a datagram since its feedback was sent,
   or `lockstep_timeout_s` of wall time has passed (then the cycle advances anyway; for an arm
-  that answered every cycle since its first reply, `lockstep_stall_s`: a stalled sensor on a
+  that answered its last `STREAK_CYCLES` cycles, `lockstep_stall_s`: a stalled sensor on a
   loaded machine does not change the run, a silent one costs one long wait). For the
   first `lockstep_spin_s` it busy-polls the sockets instead of sleeping in select: on a VM an
   idle vCPU takes ~100–200 µs to wake, more than a whole simulated cycle costs. An arm whose
@@ -36,6 +36,7 @@ from forceplan.sim_robot.reply_stats import ReplyStats
 from forceplan.sim_robot.transport import Received, RobotTransport
 
 SILENT_CYCLES = 5  # lockstep: unanswered cycles in a row before an arm is not waited for
+STREAK_CYCLES = 10  # lockstep: answered cycles in a row before a reply is waited for long
 
 
 @dataclass
@@ -170,7 +171,7 @@ class _Io:
         self.pending: list[Command | None] = [None] * n
         self.replied = [False] * n
         self.unanswered = [0] * n  # lockstep: cycles in a row without a reply, per arm
-        self.answered_once = [False] * n
+        self.answered = [0] * n  # lockstep: cycles in a row with a reply, per arm
 
     def stopping(self) -> bool:
         return self.stopper is not None and self.stopper.stop
@@ -189,15 +190,17 @@ class _Io:
         return any(n < SILENT_CYCLES for n in self.unanswered)
 
     def in_streak(self) -> bool:
-        """Some arm answered every cycle since it first answered: a late reply from it is a
-        stalled sensor (a loaded machine), not a silent one."""
-        return any(
-            once and n == 0 for once, n in zip(self.answered_once, self.unanswered, strict=True)
-        )
+        """Some arm answered each of the last STREAK_CYCLES cycles: a late reply from it is a
+        stalled sensor (a loaded machine), not a silent one. (A sensor that answers only now
+        and then never builds a streak: it costs the short wait, as before.)"""
+        return any(n >= STREAK_CYCLES for n in self.answered)
 
     def count_silence(self) -> None:
         self.unanswered = [
             0 if r else n + 1 for r, n in zip(self.replied, self.unanswered, strict=True)
+        ]
+        self.answered = [
+            n + 1 if r else 0 for r, n in zip(self.replied, self.answered, strict=True)
         ]
 
     def _all_answered(self) -> bool:
@@ -246,7 +249,7 @@ class _Io:
             if cmd is not None:
                 self.pending[i] = cmd
             if got.replied[i]:
-                self.replied[i] = self.answered_once[i] = True
+                self.replied[i] = True
         replies = self.replies
         if replies is None:
             return

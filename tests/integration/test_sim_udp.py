@@ -257,8 +257,8 @@ def test_lockstep_is_deterministic(make_sim: Any) -> None:
 
 
 def test_lockstep_waits_for_a_stalled_sensor_and_not_for_a_silent_one(make_sim: Any) -> None:
-    """A sensor that answered every cycle is waited for up to `lockstep_stall_s` (2 s): a
-    0.8 s stall (4x `lockstep_timeout_s`) changes nothing. One that goes silent costs that
+    """A sensor that answered its last 10 cycles is waited for up to `lockstep_stall_s` (2 s):
+    a 0.8 s stall (4x `lockstep_timeout_s`) changes nothing. One that goes silent costs that
     wait once, a short one for the next few cycles, then the sim keeps real time."""
     sim = make_sim(None, "--lockstep")
     fb = sim.first()
@@ -276,6 +276,22 @@ def test_lockstep_waits_for_a_stalled_sensor_and_not_for_a_silent_one(make_sim: 
     assert later[-1] is not None and later[-1].seqno >= silent_from + 100
     out = sim.finish()
     assert "lockstep timeouts 5," in out, out  # the silent sensor's 1 + 4, not the stall
+
+
+def test_lockstep_gives_a_sensor_that_answers_now_and_then_only_the_short_wait(
+    make_sim: Any,
+) -> None:
+    """A sensor answering every other cycle builds no streak: each unanswered cycle costs
+    `lockstep_timeout_s` (0.2 s), not the stall wait."""
+    sim = make_sim(None, "--lockstep")
+    fb = sim.first()
+    for k in range(12):
+        if k % 2 == 0:
+            sim.probe.send(joints=fb.joints)
+        nxt = sim.probe.recv(timeout=1.0)
+        assert nxt is not None, "the sim waited long for a sensor without a streak"
+        fb = nxt
+    sim.finish()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
