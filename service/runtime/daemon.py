@@ -29,10 +29,16 @@ from forceplan.service.core.robot import RobotState
 from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
-from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link
+from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link, newest_arrival
 from forceplan.service.runtime.load_results import event_detail, write_tool_toml
 from forceplan.service.runtime.progress import ProgressLines
-from forceplan.service.runtime.rt import Collector, RealtimeOptions, busy_poll, prepare
+from forceplan.service.runtime.rt import (
+    Collector,
+    LockstepSpin,
+    RealtimeOptions,
+    busy_poll,
+    prepare,
+)
 from forceplan.service.runtime.task_files import TaskFiles, exit_line, task_meta
 
 log = logging.getLogger("forceplan.daemon")
@@ -85,6 +91,7 @@ class Daemon:
         self._ran_task = False
         self._recorder: Recorder | None = None
         self._collector = Collector(False, 0.0)  # until the loop's start-up is over
+        self._spin = LockstepSpin(False)
         self._task_files = TaskFiles()
         self._robot_t = 0.0  # robot time of the newest step
         self._progress = ProgressLines()
@@ -130,6 +137,7 @@ class Daemon:
                 realtime = RealtimeOptions.from_environ(os.environ)
                 prepare(realtime)  # GC frozen, RT if granted
                 self._collector = Collector(realtime.freeze_gc, time.monotonic())
+                self._spin = LockstepSpin(realtime.lockstep_spin and not realtime.busy_poll)
                 spinner = asyncio.create_task(busy_poll()) if realtime.busy_poll else None
                 self._announce_ready()
                 try:
@@ -206,6 +214,7 @@ class Daemon:
                 if not have_feedback:
                     return
             self._collector.after_cycle(self.cell.resting, time.monotonic())
+            await self._spin.until_arrival(lambda: newest_arrival(self.links.values()))
             states = await self._next_states(timeout if have_feedback else 0.25)
             received = time.perf_counter()
             self._record_link_events(recorder)
@@ -227,6 +236,7 @@ class Daemon:
                 self.links[name].send(step.target)
             arrivals = [a for a in (link.arrival_time() for link in self.links.values()) if a]
             latency = time.perf_counter() - min(arrivals, default=received)
+            self._spin.saw(max(arrivals, default=received))
             for name, step in steps.items():
                 recorder.write_cycle(_record(name, step.record, latency))
                 for listener in self.listeners:

@@ -7,7 +7,7 @@ implementations registered in `LINKS`.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -70,6 +70,11 @@ class RobotLink(Protocol):
     def arrival_time(self) -> float | None:
         """`time.perf_counter()` at which the newest returned state arrived."""
         ...
+
+
+def newest_arrival(links: Iterable[RobotLink]) -> float | None:
+    """The latest of the links' arrival times (None before any arrival)."""
+    return max((a for a in (link.arrival_time() for link in links) if a is not None), default=None)
 
 
 class RobotClock:

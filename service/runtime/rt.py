@@ -36,11 +36,11 @@ import os
 import resource
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Final
 
-__all__ = ["Collector", "RealtimeOptions", "busy_poll", "prepare"]
+__all__ = ["Collector", "LockstepSpin", "RealtimeOptions", "busy_poll", "prepare"]
 
 log = logging.getLogger("forceplan.rt")
 
@@ -48,6 +48,9 @@ NO_FULL_COLLECTIONS: Final = 1 << 30  # generation-2 threshold: never reached
 # At rest (no task, nothing owed) a full collection at most this often: tens of ms, while the
 # robot holds still. A daemon that runs for weeks never lets cyclic garbage pile up.
 FULL_AT_REST_PERIOD_S: Final = 60.0
+# A robot that streams faster than every 2 ms is a simulator in lockstep: EGM's fastest cycle
+# is 4 ms.
+FAST_PEER_GAP_S: Final = 0.002
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4  # Linux <sys/mman.h>
 
 
@@ -60,7 +63,10 @@ class RealtimeOptions:
     - ``FORCEPLAN_RT_MLOCK``: ``1`` to lock the process's memory;
     - ``FORCEPLAN_RT_GC``: ``0`` to leave the garbage collector alone;
     - ``FORCEPLAN_RT_SWITCH_INTERVAL_US``: the GIL switch interval (default 1000 µs);
-    - ``FORCEPLAN_RT_BUSY_POLL``: ``1`` to keep the loop polling instead of sleeping.
+    - ``FORCEPLAN_RT_BUSY_POLL``: ``1`` to keep the loop polling instead of sleeping;
+    - ``FORCEPLAN_RT_LOCKSTEP_SPIN``: ``1`` to poll between the cycles of a robot faster
+      than any real one (a lockstep sim; see ``LockstepSpin``). Off by default: on two
+      shared cores it halved the demo's speed while other work ran.
     """
 
     fifo_priority: int | None = None
@@ -69,6 +75,7 @@ class RealtimeOptions:
     freeze_gc: bool = True
     switch_interval_s: float | None = 1e-3
     busy_poll: bool = False
+    lockstep_spin: bool = False
 
     @classmethod
     def from_environ(cls, env: Mapping[str, str]) -> RealtimeOptions:
@@ -86,6 +93,7 @@ class RealtimeOptions:
             freeze_gc=_flag(env, "FORCEPLAN_RT_GC", True),
             switch_interval_s=1e-3 if interval_us is None else interval_us * 1e-6,
             busy_poll=_flag(env, "FORCEPLAN_RT_BUSY_POLL", False),
+            lockstep_spin=_flag(env, "FORCEPLAN_RT_LOCKSTEP_SPIN", False),
         )
 
 
@@ -155,6 +163,38 @@ async def busy_poll() -> None:
     sockets without a timeout, so the loop's thread never sleeps (cancel it to stop)."""
     while True:
         await asyncio.sleep(0)
+
+
+class LockstepSpin:
+    """Poll, instead of sleeping, for the next feedback of a robot faster than any real one:
+    a simulator in lockstep, whose next feedback follows the reply by one step of its physics.
+    A core that sleeps through that step must be woken (the sender's kernel pays for it too)
+    and comes back with cold caches. A real-time robot (4 ms) never makes the loop spin."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self._newest: float | None = None
+        self.spin_s = 0.0
+        """How long the next wait polls: up to two of the last gaps, at most 2 ms."""
+
+    def saw(self, arrival: float) -> None:
+        """The newest feedback's arrival (`time.perf_counter()`), once per cycle."""
+        gap = 0.0 if self._newest is None else arrival - self._newest
+        self._newest = arrival
+        fast = self.enabled and 0.0 < gap < FAST_PEER_GAP_S
+        self.spin_s = min(2.0 * gap, FAST_PEER_GAP_S) if fast else 0.0
+
+    async def until_arrival(self, newest: Callable[[], float | None]) -> None:
+        """Yield to the loop (which then polls its sockets without sleeping) until `newest()`
+        reports an arrival after the one last seen, or `spin_s` has passed."""
+        if self.spin_s <= 0.0:
+            return
+        seen, until = self._newest, time.perf_counter() + self.spin_s
+        while time.perf_counter() < until:
+            arrival = newest()
+            if arrival is not None and arrival != seen:
+                return
+            await asyncio.sleep(0)
 
 
 def _freeze_gc() -> str:
