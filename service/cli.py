@@ -20,6 +20,11 @@ if TYPE_CHECKING:
 
 
 def _run(args: argparse.Namespace) -> int:
+    """run the controller daemon (the EGM sensor side) for an experiment file
+
+    Run the controller daemon: it waits for the robot, runs the file's task and records every
+    robot cycle into OUT/run.mcap.
+    """
     from forceplan.service import preflight
     from forceplan.service.rundir import claim_run_dir
     from forceplan.service.runtime.daemon import DaemonOptions, run_daemon
@@ -53,12 +58,21 @@ def _default_run_dir(experiment: str) -> Path:
 
 
 def _sim(args: argparse.Namespace) -> int:
+    """run the simulated robot (the EGM robot side) for an experiment file
+
+    Serve the cell of an experiment file as a simulated closed ABB controller.
+    """
     from forceplan.sim_robot.cli import run as run_sim
 
     return run_sim(args)
 
 
 def _demo(args: argparse.Namespace) -> int:
+    """run an experiment: the sim and the daemon as two processes, then the table
+
+    Start the daemon and the simulated robot on loopback, follow the task, then print the
+    indexes beside the paper's Table 1.
+    """
     from forceplan.service.demo import DemoOptions, run_demo
 
     return run_demo(
@@ -76,6 +90,11 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    """recompute the table, metrics.json and plots from a recording
+
+    Read a recording (also one cut short by a crash) and write metrics.json and the plots.
+    """
+
     from rich.console import Console
 
     from forceplan.service.analysis.report import print_report, report, report_folder
@@ -102,157 +121,80 @@ def common_options() -> OneLineParser:
 
 
 def _add_run(sub: Subparsers, common: OneLineParser) -> None:
-    run = sub.add_parser(
-        "run",
-        parents=[common],
-        help="run the controller daemon (the EGM sensor side) for an experiment file",
-        description="Run the controller daemon: it waits for the robot, runs the file's task "
-        "and records every robot cycle into OUT/run.mcap.",
-    )
-    run.add_argument(
-        "config", type=flags.existing_file, help="experiment file (TOML; [cell], [task], ...)"
-    )
-    run.add_argument(
-        "--out",
-        type=flags.folder,
-        metavar="DIR",
-        help="folder for run.mcap and the logs, refused if another run uses or filled it "
-        "(default runs/<time>-<experiment>)",
-    )
-    run.add_argument(
-        "--transport",
-        choices=flags.TRANSPORTS,
-        help="robot link (default: [controller].transport)",
-    )
-    run.add_argument(
-        "--port",
-        type=flags.udp_port,
-        metavar="P",
-        help="UDP port of the first arm's EGM link, arm i on P+i (default: [cell.arms].egm_port)",
-    )
-    run.add_argument(
-        "--rate",
-        type=flags.outer_rate,
-        metavar="HZ",
-        help="outer (force/motion) loop rate in Hz, dividing the robot's 250 Hz "
-        "(default: [controller].outer_rate_hz)",
-    )
-    run.add_argument(
-        "--feedback-timeout",
-        type=flags.feedback_timeout,
-        metavar="S",
-        help="robot-feedback watchdog in s (default: [safety].feedback_timeout); wider for a "
-        "lockstep sim, whose world stops while a loaded machine stalls it",
-    )
-    run.add_argument(
-        "--exit-when-done", action="store_true", help="exit when the task has ended (done or fault)"
-    )
-    run.add_argument(
-        "--progress-json",
-        action="store_true",
-        help="print a JSON progress line on stdout every 0.5 s (the demo reads it)",
-    )
-    _add_run_zenoh(run)
-    run.set_defaults(handler=_run)
-
-
-def _add_run_zenoh(run: OneLineParser) -> None:
-    run.add_argument(
-        "--zenoh-connect",
-        action="append",
-        default=[],
-        type=flags.zenoh_endpoint,
-        metavar="ENDPOINT",
-        help="serve commands and publish state through this zenoh router, e.g. "
-        "tcp/127.0.0.1:7447 (repeatable)",
-    )
-    run.add_argument(
-        "--zenoh-config",
-        type=flags.existing_file,
-        metavar="FILE",
-        help="zenoh json5 for the daemon's session (credentials, TLS)",
-    )
-    run.add_argument(
-        "--decimation",
-        type=flags.positive_int,
-        default=1,
-        metavar="N",
-        help="publish every Nth robot cycle's state over zenoh (1: all, 250 Hz)",
+    run = flags.add_command(sub, "run", _run, [common])
+    flags.add_options(
+        run,
+        {
+            "config": "experiment file (TOML; [cell], [task], ...)",
+            "--out": "folder for run.mcap and the logs, refused if another run uses or filled it "
+            "(default runs/<time>-<experiment>)",
+            "--transport": flags.option(
+                "robot link (default: [controller].transport)", choices=flags.TRANSPORTS
+            ),
+            "--port": "UDP port of the first arm's EGM link, arm i on P+i "
+            "(default: [cell.arms].egm_port)",
+            "--rate": "outer (force/motion) loop rate in Hz, dividing the robot's 250 Hz "
+            "(default: [controller].outer_rate_hz)",
+            "--feedback-timeout": "robot-feedback watchdog in s "
+            "(default: [safety].feedback_timeout); wider for a lockstep sim, whose world stops "
+            "while a loaded machine stalls it",
+            "--exit-when-done": flags.switch("exit when the task has ended (done or fault)"),
+            "--progress-json": flags.switch(
+                "print a JSON progress line on stdout every 0.5 s (the demo reads it)"
+            ),
+            "--zenoh-connect": flags.option(
+                "serve commands and publish state through this zenoh router, e.g. "
+                "tcp/127.0.0.1:7447 (repeatable)",
+                action="append",
+                default=[],
+            ),
+            "--zenoh-config": "zenoh json5 for the daemon's session (credentials, TLS)",
+            "--decimation": flags.option(
+                "publish every Nth robot cycle's state over zenoh (1: all, 250 Hz)", default=1
+            ),
+        },
     )
 
 
 def _add_demo(sub: Subparsers, common: OneLineParser) -> None:
-    demo = sub.add_parser(
-        "demo",
-        parents=[common],
-        help="run an experiment: the sim and the daemon as two processes, then the table",
-        description="Start the daemon and the simulated robot on loopback, follow the task, "
-        "then print the indexes beside the paper's Table 1.",
+    demo = flags.add_command(sub, "demo", _demo, [common])
+    flags.add_options(
+        demo,
+        {
+            "experiment": flags.option(
+                "the built-in experiment (exp1: the paper's circle on a rigid plane; exp2: two "
+                "arms insert a part; exp3: two arms hold a basketball)",
+                nargs="?",
+                default="exp1",
+                choices=["exp1", "exp2", "exp3"],
+            ),
+            "--fast": flags.switch("sim in lockstep with the daemon (faster than real time)"),
+            "--rate": "outer-loop rate in Hz, dividing 250 (default: the file's, 25)",
+            "--out": "output folder, refused if another run uses or filled it "
+            "(default runs/<time>)",
+            "--transport": flags.option(
+                "robot link between the two processes (default egm)",
+                choices=flags.TRANSPORTS,
+                default="egm",
+            ),
+            "--seed": flags.option("sim noise seed (default 1)", default=1),
+            "--config": "run this experiment file instead of the built-in one",
+        },
     )
-    demo.add_argument(
-        "experiment",
-        nargs="?",
-        default="exp1",
-        choices=["exp1", "exp2", "exp3"],
-        help="the built-in experiment (exp1: the paper's circle on a rigid plane; exp2: two "
-        "arms insert a part; exp3: two arms hold a basketball)",
-    )
-    demo.add_argument(
-        "--fast",
-        action="store_true",
-        help="sim in lockstep with the daemon (faster than real time)",
-    )
-    demo.add_argument(
-        "--rate",
-        type=flags.outer_rate,
-        metavar="HZ",
-        help="outer-loop rate in Hz, dividing 250 (default: the file's, 25)",
-    )
-    demo.add_argument(
-        "--out",
-        type=flags.folder,
-        metavar="DIR",
-        help="output folder, refused if another run uses or filled it (default runs/<time>)",
-    )
-    demo.add_argument(
-        "--transport",
-        choices=flags.TRANSPORTS,
-        default="egm",
-        help="robot link between the two processes (default egm)",
-    )
-    demo.add_argument(
-        "--seed", type=flags.seed, default=1, metavar="N", help="sim noise seed (default 1)"
-    )
-    demo.add_argument(
-        "--config",
-        type=flags.existing_file,
-        metavar="FILE",
-        help="run this experiment file instead of the built-in one",
-    )
-    demo.set_defaults(handler=_demo)
 
 
 def _add_report(sub: Subparsers, common: OneLineParser) -> None:
-    report = sub.add_parser(
-        "report",
-        parents=[common],
-        help="recompute the table, metrics.json and plots from a recording",
-        description="Read a recording (also one cut short by a crash) and write metrics.json "
-        "and the plots.",
+    report = flags.add_command(sub, "report", _report, [common])
+    flags.add_options(
+        report,
+        {
+            "recording": "the run's run.mcap",
+            "--out": "output folder (default: a new report-N folder beside the recording)",
+            "--overwrite": flags.switch(
+                "write into a folder that already holds a report (without --out: the run's own)"
+            ),
+        },
     )
-    report.add_argument("recording", type=flags.existing_file, help="the run's run.mcap")
-    report.add_argument(
-        "--out",
-        type=flags.folder,
-        metavar="DIR",
-        help="output folder (default: a new report-N folder beside the recording)",
-    )
-    report.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="write into a folder that already holds a report (without --out: the run's own)",
-    )
-    report.set_defaults(handler=_report)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -269,14 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub, common)
     from forceplan.sim_robot.cli import add_arguments as add_sim_arguments
 
-    sim = sub.add_parser(
-        "sim",
-        parents=[common],
-        help="run the simulated robot (the EGM robot side) for an experiment file",
-        description="Serve the cell of an experiment file as a simulated closed ABB controller.",
-    )
-    add_sim_arguments(sim)
-    sim.set_defaults(handler=_sim)
+    add_sim_arguments(flags.add_command(sub, "sim", _sim, [common]))
     _add_demo(sub, common)
     _add_report(sub, common)
     try:

@@ -36,68 +36,34 @@ TRANSPORTS = ("egm", "zenoh")  # sim_robot/transport.py's registry
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
-def _endpoint(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host, int(port)
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The sim's options, shared by `forceplan sim` and `python -m forceplan.sim_robot`."""
-    p.add_argument(
-        "config", type=flags.existing_file, help="experiment file (TOML) with [cell] and [sim]"
-    )
-    p.add_argument(
-        "--lockstep",
-        action="store_true",
-        help="advance one 4 ms cycle after each reply of the daemon (faster than real time)",
-    )
-    p.add_argument(
-        "--seed", type=flags.seed, metavar="N", help="sensor-noise seed (default: [sim].seed)"
-    )
-    p.add_argument(
-        "--sensor",
-        type=_endpoint,
-        metavar="HOST:PORT",
-        help="where arm 1's EGM sensor (the daemon) listens, arm i on PORT+i-1 "
-        "(default: [sim].sensor_host and [cell.arms].egm_port)",
-    )
-    p.add_argument(
-        "--duration",
-        type=flags.positive_float,
-        metavar="S",
-        help="exit after S simulated seconds (default: run until SIGINT/SIGTERM)",
-    )
-    p.add_argument(
-        "--transport",
-        choices=TRANSPORTS,
-        default="egm",
-        help="robot-side transport (default egm)",
-    )
-    p.add_argument(
-        "--truth",
-        type=flags.folder,
-        metavar="DIR",
-        help="folder for the sim's ground-truth files, written on the way out",
-    )
-    p.add_argument(
-        "--ideal-world",
-        action="store_true",
-        help="the world as [cell] draws it: no [sim.truth] errors and no EGM dead time",
-    )
-    p.add_argument(
-        "--stats",
-        type=Path,
-        metavar="FILE",
-        help="write the robot-side reply statistics (JSON) at exit",
-    )
-    p.add_argument(
-        "--log-level",
-        type=str.upper,
-        choices=LOG_LEVELS,
-        default="WARNING",
-        help="stderr log level (default WARNING: session changes and stops)",
+    flags.add_options(
+        p,
+        {
+            "config": "experiment file (TOML) with [cell] and [sim]",
+            "--lockstep": flags.switch(
+                "advance one 4 ms cycle after each reply of the daemon (faster than real time)"
+            ),
+            "--seed": "sensor-noise seed (default: [sim].seed)",
+            "--sensor": "where arm 1's EGM sensor (the daemon) listens, arm i on PORT+i-1 "
+            "(default: [sim].sensor_host and [cell.arms].egm_port)",
+            "--duration": "exit after S simulated seconds (default: run until SIGINT/SIGTERM)",
+            "--transport": flags.option(
+                "robot-side transport (default egm)", choices=TRANSPORTS, default="egm"
+            ),
+            "--truth": "folder for the sim's ground-truth files, written on the way out",
+            "--ideal-world": flags.switch(
+                "the world as [cell] draws it: no [sim.truth] errors and no EGM dead time"
+            ),
+            "--stats": "write the robot-side reply statistics (JSON) at exit",
+            "--log-level": flags.option(
+                "stderr log level (default WARNING: session changes and stops)",
+                type=str.upper,
+                choices=LOG_LEVELS,
+                default="WARNING",
+            ),
+        },
     )
 
 

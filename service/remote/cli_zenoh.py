@@ -28,74 +28,40 @@ def add_subcommands(
     subparsers: argparse._SubParsersAction[OneLineParser],
     parents: Sequence[OneLineParser] = (),
 ) -> None:
-    _add_client(subparsers, list(parents))
-    router = subparsers.add_parser(
-        "router",
-        parents=list(parents),
-        help="run a zenoh router for daemons and clients, until SIGINT/SIGTERM",
-        description="A zenoh router (zenohd's role) that daemons and clients connect to.",
+    client = flags.add_command(subparsers, "client", _run_client, parents)
+    flags.add_options(
+        client,
+        {
+            "--cell": flags.option("the cell's name ([cell].name)", default="cell1"),
+            "--arm": flags.option("the arm to watch ([cell.arms].name)", default="rob1"),
+            "--connect": flags.option(
+                f"the router's endpoint, repeatable (default {DEFAULT_ENDPOINT})", action="append"
+            ),
+            "--config": "zenoh json5 client config (credentials, TLS)",
+            "--timeout": flags.option(
+                "seconds to wait for a command's reply (default 2)", default=2.0
+            ),
+            "--json": flags.switch("print JSON (one object per line) for scripts"),
+        },
     )
-    router.add_argument(
-        "--listen",
-        action="append",
-        type=flags.zenoh_endpoint,
-        metavar="ENDPOINT",
-        help=f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT})",
+    _add_actions(client, list(parents))
+    router = flags.add_command(subparsers, "router", _run_router, parents)
+    flags.add_options(
+        router,
+        {
+            "--listen": flags.option(
+                f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT})", action="append"
+            ),
+            "--config": "zenoh json5 router config: credentials, TLS, access "
+            "(deploy/zenoh-router.json5)",
+            "--cfg": flags.option(
+                "insert a value over the config, as zenohd --cfg (e.g. 'transport/link/tls:{...}')",
+                action="append",
+                default=[],
+                metavar="KEY:JSON",
+            ),
+        },
     )
-    router.add_argument(
-        "--config",
-        type=flags.existing_file,
-        metavar="FILE",
-        help="zenoh json5 router config: credentials, TLS, access (deploy/zenoh-router.json5)",
-    )
-    router.add_argument(
-        "--cfg",
-        action="append",
-        default=[],
-        metavar="KEY:JSON",
-        help="insert a value over the config, as zenohd --cfg (e.g. 'transport/link/tls:{...}')",
-    )
-    router.set_defaults(run=_run_router, handler=_run_router)
-
-
-def _add_client(
-    subparsers: argparse._SubParsersAction[OneLineParser],
-    parents: list[OneLineParser],
-) -> None:
-    client = subparsers.add_parser(
-        "client",
-        parents=parents,
-        help="command or watch a daemon over zenoh (through a router)",
-        description="Talk to a daemon started with forceplan run --zenoh-connect, through a "
-        "router (forceplan router).",
-    )
-    client.add_argument("--cell", default="cell1", help="the cell's name ([cell].name)")
-    client.add_argument("--arm", default="rob1", help="the arm to watch ([cell.arms].name)")
-    client.add_argument(
-        "--connect",
-        action="append",
-        type=flags.zenoh_endpoint,
-        metavar="ENDPOINT",
-        help=f"the router's endpoint, repeatable (default {DEFAULT_ENDPOINT})",
-    )
-    client.add_argument(
-        "--config",
-        type=flags.existing_file,
-        metavar="FILE",
-        help="zenoh json5 client config (credentials, TLS)",
-    )
-    client.add_argument(
-        "--timeout",
-        type=flags.positive_float,
-        default=2.0,
-        metavar="S",
-        help="seconds to wait for a command's reply (default 2)",
-    )
-    client.add_argument(
-        "--json", action="store_true", help="print JSON (one object per line) for scripts"
-    )
-    _add_actions(client, parents)
-    client.set_defaults(run=_run_client, handler=_run_client)
 
 
 def _add_actions(client: OneLineParser, parents: list[OneLineParser]) -> None:
@@ -119,17 +85,22 @@ def _add_actions(client: OneLineParser, parents: list[OneLineParser]) -> None:
         description="A live table on a terminal; otherwise one line per state change and a "
         "summary at the end (JSON lines with --json).",
     )
-    watch.add_argument(
-        "--duration", type=flags.positive_float, metavar="S", help="stop after S seconds"
-    )
-    watch.add_argument(
-        "--count-only",
-        action="store_true",
-        help="print only the JSON summary of what was received (counts, losses)",
+    flags.add_options(
+        watch,
+        {
+            "--duration": "stop after S seconds",
+            "--count-only": flags.switch(
+                "print only the JSON summary of what was received (counts, losses)"
+            ),
+        },
     )
 
 
 def _run_router(args: argparse.Namespace) -> int:
+    """run a zenoh router for daemons and clients, until SIGINT/SIGTERM
+
+    A zenoh router (zenohd's role) that daemons and clients connect to.
+    """
     from forceplan.service.remote.router import run_router
 
     listen = args.listen or ([] if args.config else [DEFAULT_ENDPOINT])
@@ -146,6 +117,11 @@ def _run_router(args: argparse.Namespace) -> int:
 
 
 def _run_client(args: argparse.Namespace) -> int:
+    """command or watch a daemon over zenoh (through a router)
+
+    Talk to a daemon started with forceplan run --zenoh-connect, through a router (forceplan
+    router).
+    """
     import zenoh
 
     from forceplan.adapters.zenoh.config import SessionSettings, open_session
@@ -198,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--debug", action="store_true", help="tracebacks for errors")
     add_subcommands(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
-    return guard(f"forceplan {args.command}", lambda: int(args.run(args)), debug=args.debug)
+    return guard(f"forceplan {args.command}", lambda: int(args.handler(args)), debug=args.debug)
 
 
 if __name__ == "__main__":
