@@ -13,11 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from forceplan.service.config import SafetyConfig
-from forceplan.service.core.kinematics import ArmKinematics
+from forceplan.service.core.kinematics import ArmKinematics, IkOptions
 from forceplan.service.core.robot import ArmTarget, FloatArray
 from forceplan.service.core.rotations import quaternion_wxyz
 from forceplan.service.core.sensing import ArmState
 from forceplan.service.core.supervisor import Supervisor
+
+# The per-cycle solve converges at 0.1 um and 1 urad (the solver defaults to 1e-9 for both).
+_IK_OPTIONS = IkOptions(position_tol=1e-7, rotation_tol=1e-6)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -84,9 +87,7 @@ class ArmActuator:
     def solve(self) -> str | None:
         """IK for the current reference. On failure the last joint target is held; after
         `max_ik_failures` in a row the reason is returned for the caller to fault."""
-        result = self.kinematics.ik_pose(
-            self.R_d, self.x_d, self.q_d, position_tol=1e-7, rotation_tol=1e-6
-        )
+        result = self.kinematics.ik_pose(self.R_d, self.x_d, self.q_d, _IK_OPTIONS)
         if not result.ok:
             self._ik_failures += 1
             self._counters[f"ik_{result.reason}"] += 1

@@ -50,6 +50,7 @@ __all__ = [
     "ELBOW_SINGULAR_ANGLE",
     "SINGULAR_SIGMA_MIN",
     "ArmKinematics",
+    "IkOptions",
     "IkReason",
     "IkResult",
     "IkSolver",
@@ -93,6 +94,19 @@ _TCP_FRAME: Final = "tcp"
 _LAMBDA_MIN: Final = 1e-12  # floor of the LM damping (rad^2-ish), keeps the solve regular
 _STALL_ITERATIONS: Final = 6  # iterations without progress before giving up
 _ROTATION_TOL: Final = 1e-6  # |R^T R - I| above which a target rotation is invalid
+
+
+@dataclass(frozen=True, slots=True)
+class IkOptions:
+    """The tolerances and budget of one IK solve (``ArmKinematics.ik``)."""
+
+    position_tol: float = 1e-9  # m, converged when the TCP is closer than this to the target...
+    rotation_tol: float = 1e-9  # rad, ...and its rotation error is below this
+    max_iterations: int = 50  # iteration budget (one iteration costs ~25 us)
+    max_step: float = 0.5  # rad, largest joint change of one iteration (keeps the seed's branch)
+
+
+_DEFAULT_IK: Final = IkOptions()
 
 
 @dataclass(frozen=True)
@@ -247,13 +261,12 @@ def _levenberg_marquardt(
     q: FloatArray,
     lower: FloatArray,
     upper: FloatArray,
-    position_tol: float,
-    rotation_tol: float,
-    max_iterations: int,
-    max_step: float,
+    options: IkOptions,
 ) -> _Iteration:
     """Levenberg-Marquardt on the SE(3) log error of frame ``fid``, from ``q``; the step is
     bounded by ``max_step`` and the joints clamped to the limits after every step."""
+    position_tol, rotation_tol = options.position_tol, options.rotation_tol
+    max_iterations, max_step = options.max_iterations, options.max_step
     best_q, best_cost = q, math.inf
     best_pos = best_rot = pos_err = rot_err = math.inf
     stall = 0
@@ -514,11 +527,7 @@ class ArmKinematics:
         self,
         target: pin.SE3,
         seed: NDArray[np.floating] | list[float],
-        *,
-        position_tol: float = 1e-9,
-        rotation_tol: float = 1e-9,
-        max_iterations: int = 50,
-        max_step: float = 0.5,
+        options: IkOptions = _DEFAULT_IK,
     ) -> IkResult:
         """Joint positions putting the TCP at ``target`` (world frame), nearest the seed.
 
@@ -532,11 +541,7 @@ class ArmKinematics:
             target: TCP pose in the world frame.
             seed: (nq,) rad, start of the iteration (normally the current or last commanded
                 joints); clamped into the joint limits first.
-            position_tol: m, converged when the TCP is closer than this to the target...
-            rotation_tol: rad, ...and its rotation error is below this.
-            max_iterations: iteration budget (one iteration costs ~25 us).
-            max_step: rad, bound on the largest joint change of one iteration (keeps the
-                iterate on the seed's branch).
+            options: the tolerances and the iteration's budget.
 
         Returns:
             An ``IkResult``; never raises for a bad target (only for a seed of the wrong shape).
@@ -546,7 +551,7 @@ class ArmKinematics:
             _as_float_array(target.translation),
             target,
             seed,
-            (position_tol, rotation_tol, max_iterations, max_step),
+            options,
         )
 
     def ik_pose(
@@ -554,22 +559,12 @@ class ArmKinematics:
         rotation: FloatArray,
         translation: FloatArray,
         seed: NDArray[np.floating] | list[float],
-        *,
-        position_tol: float = 1e-9,
-        rotation_tol: float = 1e-9,
-        max_iterations: int = 50,
-        max_step: float = 0.5,
+        options: IkOptions = _DEFAULT_IK,
     ) -> IkResult:
         """``ik`` for the target given as its rotation matrix (3, 3) and translation (3,) in
         the world frame: the per-cycle entry, which builds no pinocchio pose unless the check
         or the iteration runs."""
-        return self._ik(
-            rotation,
-            translation,
-            None,
-            seed,
-            (position_tol, rotation_tol, max_iterations, max_step),
-        )
+        return self._ik(rotation, translation, None, seed, options)
 
     def _ik(
         self,
@@ -577,7 +572,7 @@ class ArmKinematics:
         translation: FloatArray,
         target: pin.SE3 | None,
         seed: NDArray[np.floating] | list[float],
-        options: tuple[float, float, int, float],
+        options: IkOptions,
     ) -> IkResult:
         """``ik``'s body; ``target`` is the pose as an SE3 when the caller has one."""
         seed_a = np.asarray(seed, dtype=np.float64)
@@ -596,7 +591,6 @@ class ArmKinematics:
                 q_out = np.clip(seed_a, self.lower, self.upper)
                 return IkResult(False, q_out, math.nan, math.nan, 0, "invalid_target")
             self._valid_rotation = rows_r
-        position_tol, rotation_tol, max_iterations, max_step = options
         if self._opw_arm is not None:
             lower, upper = self._lower_list, self._upper_list
             s0, s1, s2, s3, s4, s5 = seed_l
@@ -609,16 +603,13 @@ class ArmKinematics:
                 and lower[5] <= s5 <= upper[5]
             ):
                 seed_l = [min(max(v, lower[i]), upper[i]) for i, v in enumerate(seed_l)]
-            closed = self._ik_closed_form(rows_r, t, seed_l, position_tol, rotation_tol)
+            closed = self._ik_closed_form(rows_r, t, seed_l, options)
             if closed is not None:
                 return closed
         return self.ik_iterative(
             pin.SE3(rotation, translation) if target is None else target,
             seed_a,
-            position_tol=position_tol,
-            rotation_tol=rotation_tol,
-            max_iterations=max_iterations,
-            max_step=max_step,
+            options,
         )
 
     def _check(self, q: FloatArray, r: list[float], t: list[float]) -> tuple[float, float]:
@@ -644,8 +635,7 @@ class ArmKinematics:
         rotation: list[float],
         translation: list[float],
         seed: list[float],
-        position_tol: float,
-        rotation_tol: float,
+        options: IkOptions,
     ) -> IkResult | None:
         """The OPW solution nearest the (valid, clamped) seed, or None to let the iteration
         answer: the seed's branch is blocked, nothing reaches, or the check fails."""
@@ -658,7 +648,7 @@ class ArmKinematics:
         q_sol = choice[0]
         q = np.array(q_sol)
         pos_err, rot_err = self._check(q, rotation, translation)
-        if not (pos_err < position_tol and rot_err < rotation_tol):
+        if not (pos_err < options.position_tol and rot_err < options.rotation_tol):
             return None
         # singular: the cheap bound first, the singular values only where it is inconclusive
         sigma_min = self.singular_sigma_min
@@ -673,11 +663,7 @@ class ArmKinematics:
         self,
         target: pin.SE3,
         seed: FloatArray,
-        *,
-        position_tol: float = 1e-9,
-        rotation_tol: float = 1e-9,
-        max_iterations: int = 50,
-        max_step: float = 0.5,
+        options: IkOptions = _DEFAULT_IK,
     ) -> IkResult:
         """The Levenberg-Marquardt solve alone (the check and the fallback of ``ik``), from a
         finite seed within the limits and a valid target (``ik`` checks both)."""
@@ -686,10 +672,7 @@ class ArmKinematics:
         if self._unreachable(target):
             pos_err, rot_err = self._pose_error(q, target)
             return IkResult(False, q, pos_err, rot_err, 0, "unreachable")
-        lm = _levenberg_marquardt(
-            model, data, fid, target, q, self.lower, self.upper,
-            position_tol, rotation_tol, max_iterations, max_step,
-        )  # fmt: skip
+        lm = _levenberg_marquardt(model, data, fid, target, q, self.lower, self.upper, options)
         iterations = lm.iterations
         if lm.converged:
             # data holds the kinematics at q (the converged iterate)

@@ -9,14 +9,13 @@ daemon) is retracted before anything else.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from forceplan.service.config import ExperimentConfig
 from forceplan.service.core.cycle import ArmCycle, CellController
-from forceplan.service.core.kinematics import IkResult
+from forceplan.service.core.kinematics import IkOptions, IkResult
 from forceplan.service.core.phases import Retract
 from forceplan.service.core.robot import FloatArray
 from forceplan.service.core.supervisor import State
@@ -70,9 +69,9 @@ def test_a_reference_out_of_reach_faults_on_ik_and_the_arm_holds() -> None:
     solve = kinematics.ik_pose  # the actuator's entry
 
     def walled(
-        rotation: FloatArray, translation: FloatArray, seed: FloatArray, **options: Any
+        rotation: FloatArray, translation: FloatArray, seed: FloatArray, options: IkOptions
     ) -> IkResult:
-        result = solve(rotation, translation, seed, **options)
+        result = solve(rotation, translation, seed, options)
         if float(translation[0]) <= 0.93:
             return result
         return replace(result, ok=False, reason="unreachable")

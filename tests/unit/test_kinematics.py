@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from forceplan.service.core.kinematics import (
     SINGULAR_SIGMA_MIN,
     ArmKinematics,
+    IkOptions,
     IkResult,
 )
 
@@ -383,7 +384,7 @@ def test_ik_never_raises_for_random_targets(arm: ArmKinematics) -> None:
     for _ in range(100):
         rotation = pin.exp3(rng.normal(size=3))
         target = pin.SE3(rotation, rng.uniform(-2.0, 2.0, 3))
-        r = arm.ik(target, _random_q(rng, arm), max_iterations=20)
+        r = arm.ik(target, _random_q(rng, arm), IkOptions(max_iterations=20))
         _check_within_limits(arm, r)
         if r.ok:
             assert r.position_error < 1e-6 and r.rotation_error < 1e-6
@@ -399,11 +400,9 @@ def test_ik_pose_is_ik_without_the_se3(which: str, request: pytest.FixtureReques
         q = _random_q(rng, arm)
         target = arm.tcp_pose(q)
         seed = q + rng.uniform(-1.0, 1.0, 6) * (0.02 if i % 2 else 1.0)
-        a = arm.ik(target, seed, position_tol=1e-7, rotation_tol=1e-6)
-        b = arm.ik_pose(
-            np.asarray(target.rotation), np.asarray(target.translation), seed,
-            position_tol=1e-7, rotation_tol=1e-6,
-        )  # fmt: skip
+        options = IkOptions(position_tol=1e-7, rotation_tol=1e-6)
+        a = arm.ik(target, seed, options)
+        b = arm.ik_pose(np.asarray(target.rotation), np.asarray(target.translation), seed, options)
         assert (a.ok, a.reason, a.solver, a.iterations) == (b.ok, b.reason, b.solver, b.iterations)
         np.testing.assert_array_equal(a.q, b.q)
 
