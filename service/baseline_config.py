@@ -22,9 +22,9 @@ them, critically damped against the contact (docs/baselines.md, "Tuning"):
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Final, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from forceplan.adapters.cellfile import FileModel, Vec3
 
@@ -32,9 +32,9 @@ Gain = float | Vec3  # one value, or one per task axis (t1, t2, n)
 
 LawName = Literal["pi", "position", "admittance"]
 
-# ROS 2 admittance_controller's declared bounds (admittance_controller_parameters.yaml).
-ROS_MASS_BOUNDS = (1.0e-4, 1.0e6)  # kg
-ROS_STIFFNESS_BOUNDS = (0.0, 1.0e8)  # N/m
+# ROS 2 admittance_controller's declared bounds (admittance_controller_parameters.yaml):
+# field -> (low, high, unit).
+ROS_BOUNDS: Final = {"mass": (1.0e-4, 1.0e6, "kg"), "stiffness": (0.0, 1.0e8, "N/m")}
 
 
 def _values(gain: Gain) -> tuple[float, ...]:
@@ -63,20 +63,14 @@ class AdmittanceLawConfig(FileModel):
     stiffness: Gain = 200.0  # N/m
     joint_damping: float = Field(default=0.0, ge=0.0)  # 1/s, ROS's extra −b ẋ (default there 5)
 
-    @field_validator("mass")
+    @field_validator(*ROS_BOUNDS)
     @classmethod
-    def _mass_in_ros_bounds(cls, gain: Gain) -> Gain:
-        low, high = ROS_MASS_BOUNDS
+    def _in_ros_bounds(cls, gain: Gain, info: ValidationInfo) -> Gain:
+        name = info.field_name
+        assert name is not None
+        low, high, unit = ROS_BOUNDS[name]
         if any(not low <= v <= high for v in _values(gain)):
-            raise ValueError(f"mass must be within {low:g}..{high:g} kg (ROS's bounds)")
-        return gain
-
-    @field_validator("stiffness")
-    @classmethod
-    def _stiffness_in_ros_bounds(cls, gain: Gain) -> Gain:
-        low, high = ROS_STIFFNESS_BOUNDS
-        if any(not low <= v <= high for v in _values(gain)):
-            raise ValueError(f"stiffness must be within {low:g}..{high:g} N/m (ROS's bounds)")
+            raise ValueError(f"{name} must be within {low:g}..{high:g} {unit} (ROS's bounds)")
         return gain
 
     @field_validator("damping_ratio")
