@@ -10,6 +10,7 @@ is applied every `update_period`, and a refused one is logged and never followed
 from __future__ import annotations
 
 import logging
+from typing import Final
 
 import numpy as np
 
@@ -23,6 +24,17 @@ from forceplan.service.core.surface_estimate import (
 )
 
 log = logging.getLogger("forceplan.surface")
+
+# The estimator's limits that [controller.estimation] sets (same names); the others keep their
+# defaults.
+_LIMITS_IN_FILE: Final = (
+    "max_tilt",
+    "max_offset",
+    "max_stiffness_ratio",
+    "min_force",
+    "min_spread",
+    "min_force_std",
+)
 
 
 class SurfaceBelief:
@@ -39,14 +51,7 @@ class SurfaceBelief:
         self.current = self.nominal
         self.estimator: SurfaceEstimator | None = None
         if settings.enabled:
-            limits = EstimationLimits(
-                max_tilt=settings.max_tilt,
-                max_offset=settings.max_offset,
-                max_stiffness_ratio=settings.max_stiffness_ratio,
-                min_force=settings.min_force,
-                min_spread=settings.min_spread,
-                min_force_std=settings.min_force_std,
-            )
+            limits = EstimationLimits(**{name: getattr(settings, name) for name in _LIMITS_IN_FILE})
             self.estimator = SurfaceEstimator(self.nominal, point, limits)
         self.update_period = settings.update_period
         self._next_update: float | None = None
