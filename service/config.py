@@ -27,7 +27,13 @@ from forceplan.adapters.cellfile import (
 from forceplan.adapters.cellfile import ConfigError as ConfigError
 from forceplan.service.baseline_config import AdmittanceLawConfig, LawName, PositionLawConfig
 from forceplan.service.cooperative_config import CooperativeTaskConfig
-from forceplan.service.profiles import ForceProfile, in_time_order
+from forceplan.service.profiles import (
+    ForceProfile,
+    LineMove,
+    SinusoidMove,
+    Stage,
+    in_time_order,
+)
 
 ROBOT_CYCLE_HZ = 250.0
 
@@ -147,40 +153,27 @@ class ControllerConfig(FileModel):
         return np.broadcast_to(np.asarray(gain, dtype=float), (3,)).copy()
 
 
-class HoldTrajectory(FileModel):
+class HoldTrajectory(Stage):
     kind: Literal["hold"] = "hold"
-    start: float = 0.0
 
 
-class LineTrajectory(FileModel):
+class LineTrajectory(LineMove, Stage):  # type: ignore[misc]  # a literal kind narrows str
     """From the task's start point to `start_point + displacement` over `duration` s."""
 
-    kind: Literal["line"] = "line"
-    start: float = 0.0
-    displacement: Vec3
-    duration: float = Field(gt=0.0)
 
-
-class CircleTrajectory(FileModel):
+class CircleTrajectory(Stage):
     """The paper's circle on the surface plane: x0 + r sin(2πt/T) e1 + r cos(2πt/T) e2, where
     e1 and e2 span the plane (e1 = `axis_1`, e2 = n × e1)."""
 
     kind: Literal["circle"] = "circle"
-    start: float = 0.0
     center: Vec3
     radius: float = Field(gt=0.0)
     period: float = Field(gt=0.0)
     axis_1: Vec3 = (1.0, 0.0, 0.0)
 
 
-class SinusoidTrajectory(FileModel):
+class SinusoidTrajectory(SinusoidMove, Stage):  # type: ignore[misc]  # a literal kind narrows str
     """offset + amplitude (1 − cos(ω (t − start))) along `direction` (paper eq. 54)."""
-
-    kind: Literal["sinusoid"] = "sinusoid"
-    start: float = 0.0
-    direction: Vec3
-    amplitude: float
-    omega: float = Field(gt=0.0)
 
 
 Primitive = Annotated[

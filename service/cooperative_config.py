@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from forceplan.adapters.cellfile import FileModel, Vec3
-from forceplan.service.profiles import ForceProfile, in_time_order
+from forceplan.service.profiles import ForceProfile, LineMove, SinusoidMove, in_time_order
 
 Axis = Literal["x", "y", "z"]
 AXES: dict[str, int] = {"x": 0, "y": 1, "z": 2}
@@ -28,12 +28,8 @@ class ObjectHold(FileModel):
     kind: Literal["hold"] = "hold"
 
 
-class ObjectLine(FileModel):
+class ObjectLine(LineMove):
     """A straight move of the object's centre by `displacement` (world) in `duration` s."""
-
-    kind: Literal["line"] = "line"
-    displacement: Vec3
-    duration: float = Field(gt=0.0)
 
 
 class ObjectWaypoints(FileModel):
@@ -67,13 +63,8 @@ class ObjectRotation(FileModel):
     omega: float = Field(default=0.0, ge=0.0)  # rad/s
 
 
-class ObjectSinusoid(FileModel):
+class ObjectSinusoid(SinusoidMove):
     """Eq. 54: the centre moves by amplitude (1 − cos(ω τ)) along a world `direction`."""
-
-    kind: Literal["sinusoid"] = "sinusoid"
-    direction: Vec3
-    amplitude: float
-    omega: float = Field(gt=0.0)
 
 
 ObjectMotion = Annotated[

@@ -1,7 +1,8 @@
-"""Force profiles F_d(t) for experiment files (the paper's exponential rise and ramp).
+"""Force profiles F_d(t) for experiment files (the paper's exponential rise and ramp), and the
+moves that a surface path and an object's motion both take.
 
 Shared by the surface task (`service.config`) and the cooperative task
-(`service.cooperative_config`); evaluated by `service.core.tasks.ForceSchedule`.
+(`service.cooperative_config`); profiles are evaluated by `service.core.tasks.ForceSchedule`.
 """
 
 from __future__ import annotations
@@ -11,32 +12,54 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
-from forceplan.adapters.cellfile import FileModel
+from forceplan.adapters.cellfile import FileModel, Vec3
 
 
-class ConstantForce(FileModel):
-    kind: Literal["constant"] = "constant"
+class Stage(FileModel):
+    """One stage of a staged force profile or path: its kind (a literal in each subclass, the
+    discriminator) and its start (s on the task clock)."""
+
+    kind: str
     start: float = 0.0
+
+
+class ConstantForce(Stage):
+    kind: Literal["constant"] = "constant"
     value: float
 
 
-class ExponentialForce(FileModel):
+class ExponentialForce(Stage):
     """initial + rise (1 − exp(−rate (t − start))) (the paper's profiles)."""
 
     kind: Literal["exponential"] = "exponential"
-    start: float = 0.0
     initial: float
     rise: float
     rate: float = Field(gt=0.0)
 
 
-class RampForce(FileModel):
+class RampForce(Stage):
     """initial + slope (t − start) (the paper's insertion profile)."""
 
     kind: Literal["ramp"] = "ramp"
-    start: float = 0.0
     initial: float
     slope: float
+
+
+class LineMove(FileModel):
+    """A straight move by `displacement` (m) in `duration` s."""
+
+    kind: Literal["line"] = "line"
+    displacement: Vec3
+    duration: float = Field(gt=0.0)
+
+
+class SinusoidMove(FileModel):
+    """amplitude (1 − cos(ω τ)) along `direction`, τ from the stage's start (paper eq. 54)."""
+
+    kind: Literal["sinusoid"] = "sinusoid"
+    direction: Vec3
+    amplitude: float
+    omega: float = Field(gt=0.0)
 
 
 ForceProfile = Annotated[ConstantForce | ExponentialForce | RampForce, Field(discriminator="kind")]
