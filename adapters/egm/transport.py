@@ -24,11 +24,11 @@ import os
 import socket
 import time
 from collections import deque
-from types import TracebackType
 from typing import Self
 
 import numpy.typing as npt
 
+from forceplan.adapters.aio import AsyncClosing
 from forceplan.adapters.egm.codec import EgmError
 from forceplan.adapters.egm.messages import RobotFeedback, SensorCommand
 from forceplan.adapters.egm.session import (
@@ -93,7 +93,7 @@ class _Protocol(asyncio.DatagramProtocol):
         self._owner._lost(exc)
 
 
-class _Endpoint:
+class _Endpoint(AsyncClosing):
     """Shared plumbing: socket, latest-value wakeups, close, async context manager."""
 
     def __init__(self) -> None:
@@ -204,18 +204,6 @@ class _Endpoint:
     async def wait_closed(self) -> None:
         """Wait until the socket is really closed."""
         await asyncio.shield(self._lost_future)
-
-    async def __aenter__(self) -> Self:
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-        await self.wait_closed()
 
 
 class EgmSensorEndpoint(_Endpoint):

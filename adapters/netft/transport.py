@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from types import TracebackType
 from typing import Any, Self
 
+from forceplan.adapters.aio import AsyncClosing
 from forceplan.adapters.netft.codec import RDT_PORT
 from forceplan.adapters.netft.session import NetFtSession, SessionConfig, WrenchSample
 
@@ -39,7 +39,7 @@ class _Protocol(asyncio.DatagramProtocol):
         logger.debug("netft: socket error: %r", exc)
 
 
-class NetFtSource:
+class NetFtSource(AsyncClosing):
     """One Net F/T box: streams from it while open, and stops it on :meth:`close`."""
 
     def __init__(self, session: NetFtSession) -> None:
@@ -143,14 +143,3 @@ class NetFtSource:
         self._send(self.session.stop())
         if self._transport is not None:
             self._transport.close()
-
-    async def __aenter__(self) -> Self:
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
