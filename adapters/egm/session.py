@@ -47,7 +47,7 @@ import logging
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, TypedDict, Unpack
 
 import numpy as np
 import numpy.typing as npt
@@ -82,12 +82,26 @@ __all__ = [
     "SessionLost",
     "SessionStarted",
     "Stale",
+    "Targets",
 ]
 
 logger = logging.getLogger("forceplan.egm")
 
 Address = tuple[Any, ...]
 """A socket address as asyncio gives it: ``(host, port)`` or the IPv6 4-tuple."""
+
+
+class Targets(TypedDict, total=False):
+    """What a sensor command may carry (SI units); a target left out or None is not sent."""
+
+    joints: npt.ArrayLike | None
+    joint_speeds: npt.ArrayLike | None
+    position: npt.ArrayLike | None
+    quaternion: npt.ArrayLike | None
+    cartesian_speeds: npt.ArrayLike | None
+    rapid_dnum: npt.ArrayLike | None
+    rapid_digital: bool | None
+
 
 _U32: Final = 2**32
 _HALF: Final = 2**31
@@ -479,18 +493,7 @@ class SensorSession:
 
     # -- output
 
-    def build_command(
-        self,
-        now: float,
-        *,
-        joints: npt.ArrayLike | None = None,
-        joint_speeds: npt.ArrayLike | None = None,
-        position: npt.ArrayLike | None = None,
-        quaternion: npt.ArrayLike | None = None,
-        cartesian_speeds: npt.ArrayLike | None = None,
-        rapid_dnum: npt.ArrayLike | None = None,
-        rapid_digital: bool | None = None,
-    ) -> bytes:
+    def build_command(self, now: float, **targets: Unpack[Targets]) -> bytes:
         """Encode the next command (SI units) with this session's seqno and tm.
 
         ``seqno`` starts at 0 for every robot session and goes up by one per built command;
@@ -501,17 +504,7 @@ class SensorSession:
         """
         if self._cmd_start is None:
             self._cmd_start = now
-        data = self._encoder.encode(
-            self._cmd_seqno,
-            _ms_since(self._cmd_start, now),
-            joints=joints,
-            position=position,
-            quaternion=quaternion,
-            joint_speeds=joint_speeds,
-            cartesian_speeds=cartesian_speeds,
-            rapid_dnum=rapid_dnum,
-            rapid_digital=rapid_digital,
-        )
+        data = self._encoder.encode(self._cmd_seqno, _ms_since(self._cmd_start, now), **targets)
         self._cmd_seqno = (self._cmd_seqno + 1) % _U32
         self.commands_built += 1
         return data

@@ -24,9 +24,7 @@ import os
 import socket
 import time
 from collections import deque
-from typing import Self
-
-import numpy.typing as npt
+from typing import Self, Unpack
 
 from forceplan.adapters.aio import AsyncClosing
 from forceplan.adapters.egm.codec import EgmError
@@ -42,6 +40,7 @@ from forceplan.adapters.egm.session import (
     SequenceGap,
     SessionLost,
     SessionStarted,
+    Targets,
 )
 
 __all__ = ["EgmClosedError", "EgmRobotEndpoint", "EgmSensorEndpoint"]
@@ -302,17 +301,7 @@ class EgmSensorEndpoint(_Endpoint):
         assert self.latest is not None
         return self.latest.feedback
 
-    def send_command(
-        self,
-        *,
-        joints: npt.ArrayLike | None = None,
-        joint_speeds: npt.ArrayLike | None = None,
-        position: npt.ArrayLike | None = None,
-        quaternion: npt.ArrayLike | None = None,
-        cartesian_speeds: npt.ArrayLike | None = None,
-        rapid_dnum: npt.ArrayLike | None = None,
-        rapid_digital: bool | None = None,
-    ) -> bool:
+    def send_command(self, **targets: Unpack[Targets]) -> bool:
         """Build (SI units) and send a command to the robot's source address.
 
         Returns False, sending nothing, if no robot has been heard yet or the endpoint is
@@ -324,16 +313,7 @@ class EgmSensorEndpoint(_Endpoint):
         peer = self.session.peer
         if peer is None or self._closed:
             return False
-        data = self.session.build_command(
-            self._loop.time(),
-            joints=joints,
-            joint_speeds=joint_speeds,
-            position=position,
-            quaternion=quaternion,
-            cartesian_speeds=cartesian_speeds,
-            rapid_dnum=rapid_dnum,
-            rapid_digital=rapid_digital,
-        )
+        data = self.session.build_command(self._loop.time(), **targets)
         return self._sendto(data, peer)
 
     def close(self) -> None:
