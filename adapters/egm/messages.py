@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import enum
 from dataclasses import MISSING, dataclass, field, fields, make_dataclass
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Final, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "STATE_ENUMS",
     "CommandBuilder",
     "FeedbackBuilder",
     "FloatArray",
@@ -58,6 +59,10 @@ class RapidState(enum.IntEnum):
     UNDEFINED = 0
     STOPPED = 1
     RUNNING = 2
+
+
+#: `RobotFeedback`'s state fields and the enum each holds.
+STATE_ENUMS: Final = {"motor_state": MotorState, "mci_state": MciState, "rapid_state": RapidState}
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -13,14 +13,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from forceplan.adapters.egm.messages import (
-    FloatArray,
-    MciState,
-    MotorState,
-    RapidState,
-    RobotFeedback,
-    SensorCommand,
-)
+from forceplan.adapters.egm.messages import STATE_ENUMS, FloatArray, RobotFeedback, SensorCommand
 from forceplan.adapters.zenoh._typed import packb, unpackb
 
 LINK_VERSION: Final = 1
@@ -46,7 +39,6 @@ _TARGET_ARRAYS: Final[dict[str, tuple[int, ...]]] = {
     "quaternion": (4,),
     "cartesian_speeds": (6,),
 }
-_ENUMS: Final = {"motor_state": MotorState, "mci_state": MciState, "rapid_state": RapidState}
 _BOOLS: Final = ("mci_convergence_met", "fc_active", "collision_triggered", "rapid_digital")
 _FLOATS: Final = ("clock_s", "utilization_rate")
 _INTS: Final = ("time_ms", "move_index")
@@ -67,7 +59,7 @@ def encode_feedback(fb: RobotFeedback) -> bytes:
     message: dict[str, Any] = {"v": LINK_VERSION, "seqno": fb.seqno}
     for name in _FEEDBACK_ARRAYS:
         message[name] = _list(getattr(fb, name))
-    for name in _ENUMS:
+    for name in STATE_ENUMS:
         message[name] = int(getattr(fb, name))
     for name in (*_BOOLS, *_FLOATS, *_INTS):
         message[name] = getattr(fb, name)
@@ -79,7 +71,7 @@ def decode_feedback(payload: bytes) -> RobotFeedback:
     fields: dict[str, Any] = {"seqno": _int(message, "seqno", required=True)}
     for name, lengths in _FEEDBACK_ARRAYS.items():
         fields[name] = _array(message, name, lengths, required=name == "joints")
-    for name, enum in _ENUMS.items():
+    for name, enum in STATE_ENUMS.items():
         raw = message.get(name, 0)
         try:
             fields[name] = enum(raw)
