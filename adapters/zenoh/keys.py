@@ -33,28 +33,36 @@ def _chunk(kind: str, value: str) -> str:
     return value
 
 
+def _cell(cell: str) -> str:
+    return f"{ROOT}/{_chunk('cell', cell)}"
+
+
+def _arm(cell: str, arm: str) -> str:
+    return f"{_cell(cell)}/{_chunk('arm', arm)}"
+
+
 def daemon_token(cell: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/daemon"
+    return f"{_cell(cell)}/daemon"
 
 
 def arm_token(cell: str, arm: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/{_chunk('arm', arm)}/alive"
+    return f"{_arm(cell, arm)}/alive"
 
 
 def state_key(cell: str, arm: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/{_chunk('arm', arm)}/state"
+    return f"{_arm(cell, arm)}/state"
 
 
 def all_states(cell: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/*/state"
+    return f"{_cell(cell)}/*/state"
 
 
 def command_key(cell: str, name: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/cmd/{_chunk('command', name)}"
+    return f"{_cell(cell)}/cmd/{_chunk('command', name)}"
 
 
 def command_space(cell: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/cmd/*"
+    return f"{_cell(cell)}/cmd/*"
 
 
 def command_name(key_expr: str) -> str | None:
@@ -66,12 +74,12 @@ def command_name(key_expr: str) -> str | None:
 
 
 def feedback_key(cell: str, arm: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/{_chunk('arm', arm)}/robot/feedback"
+    return f"{_arm(cell, arm)}/robot/feedback"
 
 
 def target_key(cell: str, arm: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/{_chunk('arm', arm)}/robot/target"
+    return f"{_arm(cell, arm)}/robot/target"
 
 
 def cell_space(cell: str) -> str:
-    return f"{ROOT}/{_chunk('cell', cell)}/**"
+    return f"{_cell(cell)}/**"
