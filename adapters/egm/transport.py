@@ -24,7 +24,7 @@ import os
 import socket
 import time
 from collections import deque
-from typing import Self, Unpack
+from typing import Any, Generic, Self, TypeVar, Unpack
 
 from forceplan.adapters.aio import AsyncClosing
 from forceplan.adapters.egm.codec import EgmError
@@ -46,6 +46,8 @@ from forceplan.adapters.egm.session import (
 __all__ = ["EgmClosedError", "EgmRobotEndpoint", "EgmSensorEndpoint"]
 
 logger = logging.getLogger("forceplan.egm")
+
+_Session = TypeVar("_Session", SensorSession, RobotSession)
 
 # A burst of robot datagrams (~150 B each at 250 Hz) must not overflow the kernel's queue while
 # the loop is busy: ask for 1 MiB (Linux caps it at net.core.rmem_max and reports what it gave).
@@ -82,7 +84,7 @@ class EgmClosedError(EgmError):
 
 
 class _Protocol(asyncio.DatagramProtocol):
-    def __init__(self, owner: _Endpoint) -> None:
+    def __init__(self, owner: _Endpoint[Any]) -> None:
         self._owner = owner
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
@@ -97,10 +99,11 @@ class _Protocol(asyncio.DatagramProtocol):
         self._owner._lost(exc)
 
 
-class _Endpoint(AsyncClosing):
+class _Endpoint(AsyncClosing, Generic[_Session]):
     """Shared plumbing: socket, latest-value wakeups, close, async context manager."""
 
-    def __init__(self) -> None:
+    def __init__(self, session: _Session) -> None:
+        self.session: _Session = session
         self._loop = asyncio.get_running_loop()
         self._transport: asyncio.DatagramTransport | None = None
         # Waits on one future each, woken by the datagram callback, with a plain timer:
@@ -129,6 +132,11 @@ class _Endpoint(AsyncClosing):
         if sock is not None:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
             self.receive_buffer = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+
+    @property
+    def drops(self) -> dict[str, int]:
+        """Dropped datagrams by reason (the session's counter)."""
+        return dict(self.session.drops)
 
     def kernel_drops(self) -> int | None:
         """Datagrams the kernel dropped for this socket (None where the OS does not say)."""
@@ -222,12 +230,11 @@ class _Endpoint(AsyncClosing):
         await asyncio.shield(self._lost_future)
 
 
-class EgmSensorEndpoint(_Endpoint):
+class EgmSensorEndpoint(_Endpoint[SensorSession]):
     """Service side of one EGM channel: a UDP server fed into a :class:`SensorSession`."""
 
     def __init__(self, session: SensorSession) -> None:
-        super().__init__()
-        self.session = session
+        super().__init__(session)
         self.latest: FeedbackReceived | None = None
         """Newest accepted feedback event (feedback, robot address, arrival time)."""
         self.latest_arrival_perf: float | None = None
@@ -257,11 +264,6 @@ class EgmSensorEndpoint(_Endpoint):
     def peer(self) -> Address | None:
         """The robot's address in the current session (commands go there)."""
         return self.session.peer
-
-    @property
-    def drops(self) -> dict[str, int]:
-        """Dropped datagrams by reason (the session's counter)."""
-        return dict(self.session.drops)
 
     @property
     def latest_feedback(self) -> RobotFeedback | None:
@@ -340,14 +342,13 @@ class EgmSensorEndpoint(_Endpoint):
         super().close()
 
 
-class EgmRobotEndpoint(_Endpoint):
+class EgmRobotEndpoint(_Endpoint[RobotSession]):
     """Robot side of one EGM channel (simulator, tests): sends feedback to the sensor's
     address and keeps the newest valid command (via a :class:`RobotSession`)."""
 
     def __init__(self, sensor_addr: Address, session: RobotSession) -> None:
-        super().__init__()
+        super().__init__(session)
         self.sensor_addr = sensor_addr
-        self.session = session
         self.latest: CommandReceived | None = None
         """Newest accepted command event."""
 
@@ -372,10 +373,6 @@ class EgmRobotEndpoint(_Endpoint):
     @property
     def latest_command(self) -> SensorCommand | None:
         return self.session.latest_command
-
-    @property
-    def drops(self) -> dict[str, int]:
-        return dict(self.session.drops)
 
     def _datagram(self, data: bytes, addr: Address) -> None:
         self.received += 1
