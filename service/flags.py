@@ -153,7 +153,7 @@ VALUES: Final[dict[str, dict[str, Any]]] = {
 
 @dataclass(frozen=True)
 class Option:
-    """An argument's help and the settings of its own (default, action, ...) over `VALUES`'."""
+    """An argument's help, and settings of its own (default, action, ...) beside its `VALUES`."""
 
     help: str
     settings: dict[str, Any] = field(default_factory=dict)
@@ -169,7 +169,8 @@ def switch(help_text: str) -> Option:
 
 
 def add_options(parser: argparse.ArgumentParser, table: dict[str, str | Option]) -> None:
-    """Declare the table's arguments in its order: name -> help, or -> `option(help, ...)`."""
+    """Declare the table's arguments in its order: name -> help, or -> `option(help, ...)`; a
+    name not in `VALUES` takes a string unless its settings say otherwise."""
     for name, entry in table.items():
         given = entry if isinstance(entry, Option) else Option(entry)
         parser.add_argument(name, **VALUES.get(name, {}), **given.settings, help=given.help)
