@@ -109,7 +109,7 @@ class ZenohRobotTransport:
         for arm, payload, _ in items:
             replied[arm] = True  # a bad payload is still an answer (as with EGM)
             try:
-                commands[arm] = decode_target(payload).as_command()
+                commands[arm] = decode_target(payload)
             except LinkDecodeError as exc:
                 self._drops[exc.reason] += 1
         return Received(replied, commands, arrivals)

@@ -8,7 +8,6 @@ only `LinkDecodeError(reason, detail)` with short stable reasons like EGM's: `no
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Final
 
 import numpy as np
@@ -89,26 +88,9 @@ def decode_feedback(payload: bytes) -> RobotFeedback:
     return RobotFeedback(**fields)
 
 
-@dataclass(frozen=True)
-class Target:
-    """What the daemon sends; `as_command()` gives the `SensorCommand` the sim accepts."""
-
-    seqno: int
-    joints: FloatArray | None = None
-    joint_speeds: FloatArray | None = None
-    position: FloatArray | None = None
-    quaternion: FloatArray | None = None
-    cartesian_speeds: FloatArray | None = None
-
-    def as_command(self) -> SensorCommand:
-        return SensorCommand(
-            seqno=self.seqno,
-            joints=self.joints,
-            joint_speeds=self.joint_speeds,
-            position=self.position,
-            quaternion=self.quaternion,
-            cartesian_speeds=self.cartesian_speeds,
-        )
+#: What the daemon sends: a `SensorCommand` of which the seqno and the motion targets travel
+#: (`_TARGET_ARRAYS`; time_ms and the RAPID fields do not), decoded as the one the sim accepts.
+Target = SensorCommand
 
 
 def encode_target(target: Target) -> bytes:
@@ -128,7 +110,10 @@ def encode_target(target: Target) -> bytes:
 
 def decode_target(payload: bytes) -> Target:
     message = _map(payload)
-    arrays = {n: _array(message, n, lengths) for n, lengths in _TARGET_ARRAYS.items()}
+    # Any: each key is one of Target's array fields (mypy cannot tell from the dict)
+    arrays: dict[str, Any] = {
+        n: _array(message, n, lengths) for n, lengths in _TARGET_ARRAYS.items()
+    }
     if arrays["joints"] is None and arrays["position"] is None:
         raise LinkDecodeError("missing_field", "a target needs joints or a position")
     if (arrays["position"] is None) != (arrays["quaternion"] is None):

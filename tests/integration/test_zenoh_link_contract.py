@@ -257,7 +257,7 @@ class ZenohRobot(RobotSide):
             payload = await asyncio.wait_for(self.targets.get(), timeout)
         except TimeoutError:
             return None
-        return decode_target(payload).as_command()
+        return decode_target(payload)
 
     async def close(self) -> None:
         self._stack.close()

@@ -79,7 +79,7 @@ def test_bad_feedback_has_a_reason(payload: bytes, reason: str) -> None:
 
 def test_targets() -> None:
     joints = Target(seqno=3, joints=np.zeros(6), joint_speeds=np.ones(6))
-    back = decode_target(encode_target(joints)).as_command()
+    back = decode_target(encode_target(joints))
     assert back.seqno == 3 and back.position is None
     assert back.joint_speeds is not None
     np.testing.assert_array_equal(back.joint_speeds, np.ones(6))
