@@ -8,19 +8,11 @@ only `LinkDecodeError(reason, detail)` with short stable reasons like EGM's: `no
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Final
 
 import numpy as np
 
-from forceplan.adapters.egm.messages import (
-    FloatArray,
-    MciState,
-    MotorState,
-    RapidState,
-    RobotFeedback,
-    SensorCommand,
-)
+from forceplan.adapters.egm.messages import STATE_ENUMS, FloatArray, RobotFeedback, SensorCommand
 from forceplan.adapters.zenoh._typed import packb, unpackb
 
 LINK_VERSION: Final = 1
@@ -46,7 +38,6 @@ _TARGET_ARRAYS: Final[dict[str, tuple[int, ...]]] = {
     "quaternion": (4,),
     "cartesian_speeds": (6,),
 }
-_ENUMS: Final = {"motor_state": MotorState, "mci_state": MciState, "rapid_state": RapidState}
 _BOOLS: Final = ("mci_convergence_met", "fc_active", "collision_triggered", "rapid_digital")
 _FLOATS: Final = ("clock_s", "utilization_rate")
 _INTS: Final = ("time_ms", "move_index")
@@ -67,7 +58,7 @@ def encode_feedback(fb: RobotFeedback) -> bytes:
     message: dict[str, Any] = {"v": LINK_VERSION, "seqno": fb.seqno}
     for name in _FEEDBACK_ARRAYS:
         message[name] = _list(getattr(fb, name))
-    for name in _ENUMS:
+    for name in STATE_ENUMS:
         message[name] = int(getattr(fb, name))
     for name in (*_BOOLS, *_FLOATS, *_INTS):
         message[name] = getattr(fb, name)
@@ -79,7 +70,7 @@ def decode_feedback(payload: bytes) -> RobotFeedback:
     fields: dict[str, Any] = {"seqno": _int(message, "seqno", required=True)}
     for name, lengths in _FEEDBACK_ARRAYS.items():
         fields[name] = _array(message, name, lengths, required=name == "joints")
-    for name, enum in _ENUMS.items():
+    for name, enum in STATE_ENUMS.items():
         raw = message.get(name, 0)
         try:
             fields[name] = enum(raw)
@@ -97,26 +88,9 @@ def decode_feedback(payload: bytes) -> RobotFeedback:
     return RobotFeedback(**fields)
 
 
-@dataclass(frozen=True)
-class Target:
-    """What the daemon sends; `as_command()` gives the `SensorCommand` the sim accepts."""
-
-    seqno: int
-    joints: FloatArray | None = None
-    joint_speeds: FloatArray | None = None
-    position: FloatArray | None = None
-    quaternion: FloatArray | None = None
-    cartesian_speeds: FloatArray | None = None
-
-    def as_command(self) -> SensorCommand:
-        return SensorCommand(
-            seqno=self.seqno,
-            joints=self.joints,
-            joint_speeds=self.joint_speeds,
-            position=self.position,
-            quaternion=self.quaternion,
-            cartesian_speeds=self.cartesian_speeds,
-        )
+#: What the daemon sends: a `SensorCommand` of which the seqno and the motion targets travel
+#: (`_TARGET_ARRAYS`; time_ms and the RAPID fields do not), decoded as the one the sim accepts.
+Target = SensorCommand
 
 
 def encode_target(target: Target) -> bytes:
@@ -136,7 +110,10 @@ def encode_target(target: Target) -> bytes:
 
 def decode_target(payload: bytes) -> Target:
     message = _map(payload)
-    arrays = {n: _array(message, n, lengths) for n, lengths in _TARGET_ARRAYS.items()}
+    # Any: each key is one of Target's array fields (mypy cannot tell from the dict)
+    arrays: dict[str, Any] = {
+        n: _array(message, n, lengths) for n, lengths in _TARGET_ARRAYS.items()
+    }
     if arrays["joints"] is None and arrays["position"] is None:
         raise LinkDecodeError("missing_field", "a target needs joints or a position")
     if (arrays["position"] is None) != (arrays["quaternion"] is None):
