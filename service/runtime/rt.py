@@ -184,17 +184,18 @@ class LockstepSpin:
         fast = self.enabled and 0.0 < gap < FAST_PEER_GAP_S
         self.spin_s = min(2.0 * gap, FAST_PEER_GAP_S) if fast else 0.0
 
-    async def until_arrival(self, newest: Callable[[], float | None]) -> None:
+    async def until_arrival(self, newest: Callable[[], float | None]) -> bool:
         """Yield to the loop (which then polls its sockets without sleeping) until `newest()`
-        reports an arrival after the one last seen, or `spin_s` has passed."""
+        reports an arrival after the one last seen (True), or `spin_s` has passed (False)."""
         if self.spin_s <= 0.0:
-            return
+            return False
         seen, until = self._newest, time.perf_counter() + self.spin_s
         while time.perf_counter() < until:
             arrival = newest()
             if arrival is not None and arrival != seen:
-                return
+                return True
             await asyncio.sleep(0)
+        return False
 
 
 def _freeze_gc() -> str:
