@@ -200,7 +200,8 @@ def test_lockstep_spin_returns_on_an_arrival_or_after_its_time() -> None:
     async def main() -> tuple[bool, bool, float]:
         spin = LockstepSpin(enabled=True)
         spin.saw(1.0)
-        spin.saw(1.001)  # spin up to 2 ms
+        spin.saw(1.001)
+        spin.spin_s = 5.0  # long enough that only the arrival can end it, however busy
         newest = [1.001]
         loop = asyncio.get_running_loop()
         loop.call_soon(lambda: newest.__setitem__(0, 1.0015))  # an arrival, one pass later
