@@ -24,11 +24,9 @@ import os
 import socket
 import time
 from collections import deque
-from types import TracebackType
-from typing import Self
+from typing import Any, Generic, Self, TypeVar, Unpack
 
-import numpy.typing as npt
-
+from forceplan.adapters.aio import AsyncClosing
 from forceplan.adapters.egm.codec import EgmError
 from forceplan.adapters.egm.messages import RobotFeedback, SensorCommand
 from forceplan.adapters.egm.session import (
@@ -42,11 +40,14 @@ from forceplan.adapters.egm.session import (
     SequenceGap,
     SessionLost,
     SessionStarted,
+    Targets,
 )
 
 __all__ = ["EgmClosedError", "EgmRobotEndpoint", "EgmSensorEndpoint"]
 
 logger = logging.getLogger("forceplan.egm")
+
+_Session = TypeVar("_Session", SensorSession, RobotSession)
 
 # A burst of robot datagrams (~150 B each at 250 Hz) must not overflow the kernel's queue while
 # the loop is busy: ask for 1 MiB (Linux caps it at net.core.rmem_max and reports what it gave).
@@ -73,12 +74,17 @@ def kernel_drops(sock: socket.socket) -> int | None:
 _REPORTED_DROPS = frozenset({"foreign_address", "foreign_peer", "implausible"})
 
 
+def _expire(waiter: asyncio.Future[None]) -> None:
+    if not waiter.done():
+        waiter.set_result(None)
+
+
 class EgmClosedError(EgmError):
     """The endpoint was closed (raised by waits that can no longer complete)."""
 
 
 class _Protocol(asyncio.DatagramProtocol):
-    def __init__(self, owner: _Endpoint) -> None:
+    def __init__(self, owner: _Endpoint[Any]) -> None:
         self._owner = owner
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
@@ -93,13 +99,16 @@ class _Protocol(asyncio.DatagramProtocol):
         self._owner._lost(exc)
 
 
-class _Endpoint:
+class _Endpoint(AsyncClosing, Generic[_Session]):
     """Shared plumbing: socket, latest-value wakeups, close, async context manager."""
 
-    def __init__(self) -> None:
+    def __init__(self, session: _Session) -> None:
+        self.session: _Session = session
         self._loop = asyncio.get_running_loop()
         self._transport: asyncio.DatagramTransport | None = None
-        self._wakeup = asyncio.Event()
+        # Waits on one future each, woken by the datagram callback, with a plain timer:
+        # an Event plus asyncio.timeout cost 2.5x as much per robot cycle.
+        self._waiters: list[asyncio.Future[None]] = []
         self._closed = False
         self._lost_future: asyncio.Future[None] = self._loop.create_future()
         self._count = 0  # values put in the latest-value slot
@@ -124,6 +133,11 @@ class _Endpoint:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
             self.receive_buffer = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
 
+    @property
+    def drops(self) -> dict[str, int]:
+        """Dropped datagrams by reason (the session's counter)."""
+        return dict(self.session.drops)
+
     def kernel_drops(self) -> int | None:
         """Datagrams the kernel dropped for this socket (None where the OS does not say)."""
         sock = None if self._transport is None else self._transport.get_extra_info("socket")
@@ -146,7 +160,12 @@ class _Endpoint:
 
     def _publish(self) -> None:
         self._count += 1
-        self._wakeup.set()
+        self._wake()
+
+    def _wake(self) -> None:
+        for waiter in self._waiters:
+            if not waiter.done():
+                waiter.set_result(None)
 
     @property
     def superseded(self) -> int:
@@ -159,18 +178,23 @@ class _Endpoint:
             self._superseded += self._count - self._returned - 1
             self._returned = self._count
             return True
+        if self._closed:
+            raise EgmClosedError("endpoint closed")
+        waiter: asyncio.Future[None] = self._loop.create_future()
+        self._waiters.append(waiter)
+        timer = None if timeout is None else self._loop.call_later(timeout, _expire, waiter)
         try:
-            async with asyncio.timeout(timeout):
-                while self._count == self._returned:
-                    if self._closed:
-                        raise EgmClosedError("endpoint closed")
-                    self._wakeup.clear()
-                    await self._wakeup.wait()
-        except TimeoutError:
-            # A loop that was stalled (a loaded machine) wakes with the datagram read and the
-            # timer expired in the same pass, and the timer may win: what arrived, arrived.
-            if self._count == self._returned:
-                return False
+            await waiter
+        finally:
+            if timer is not None:
+                timer.cancel()
+            self._waiters.remove(waiter)
+        # A loop that was stalled (a loaded machine) runs the datagram's callback and the
+        # timer in the same pass, and the timer may win: what arrived, arrived.
+        if self._count == self._returned:
+            if self._closed:
+                raise EgmClosedError("endpoint closed")
+            return False
         self._superseded += self._count - self._returned - 1
         self._returned = self._count
         return True
@@ -186,7 +210,7 @@ class _Endpoint:
         if exc is not None:
             logger.warning("egm: socket lost: %r", exc)
         self._closed = True
-        self._wakeup.set()
+        self._wake()
         if not self._lost_future.done():
             self._lost_future.set_result(None)
 
@@ -195,7 +219,7 @@ class _Endpoint:
         if self._closed:
             return
         self._closed = True
-        self._wakeup.set()
+        self._wake()
         if self._transport is not None:
             self._transport.close()
         else:  # pragma: no cover - close before bind finished
@@ -205,25 +229,12 @@ class _Endpoint:
         """Wait until the socket is really closed."""
         await asyncio.shield(self._lost_future)
 
-    async def __aenter__(self) -> Self:
-        return self
 
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-        await self.wait_closed()
-
-
-class EgmSensorEndpoint(_Endpoint):
+class EgmSensorEndpoint(_Endpoint[SensorSession]):
     """Service side of one EGM channel: a UDP server fed into a :class:`SensorSession`."""
 
     def __init__(self, session: SensorSession) -> None:
-        super().__init__()
-        self.session = session
+        super().__init__(session)
         self.latest: FeedbackReceived | None = None
         """Newest accepted feedback event (feedback, robot address, arrival time)."""
         self.latest_arrival_perf: float | None = None
@@ -253,11 +264,6 @@ class EgmSensorEndpoint(_Endpoint):
     def peer(self) -> Address | None:
         """The robot's address in the current session (commands go there)."""
         return self.session.peer
-
-    @property
-    def drops(self) -> dict[str, int]:
-        """Dropped datagrams by reason (the session's counter)."""
-        return dict(self.session.drops)
 
     @property
     def latest_feedback(self) -> RobotFeedback | None:
@@ -314,17 +320,7 @@ class EgmSensorEndpoint(_Endpoint):
         assert self.latest is not None
         return self.latest.feedback
 
-    def send_command(
-        self,
-        *,
-        joints: npt.ArrayLike | None = None,
-        joint_speeds: npt.ArrayLike | None = None,
-        position: npt.ArrayLike | None = None,
-        quaternion: npt.ArrayLike | None = None,
-        cartesian_speeds: npt.ArrayLike | None = None,
-        rapid_dnum: npt.ArrayLike | None = None,
-        rapid_digital: bool | None = None,
-    ) -> bool:
+    def send_command(self, **targets: Unpack[Targets]) -> bool:
         """Build (SI units) and send a command to the robot's source address.
 
         Returns False, sending nothing, if no robot has been heard yet or the endpoint is
@@ -336,16 +332,7 @@ class EgmSensorEndpoint(_Endpoint):
         peer = self.session.peer
         if peer is None or self._closed:
             return False
-        data = self.session.build_command(
-            self._loop.time(),
-            joints=joints,
-            joint_speeds=joint_speeds,
-            position=position,
-            quaternion=quaternion,
-            cartesian_speeds=cartesian_speeds,
-            rapid_dnum=rapid_dnum,
-            rapid_digital=rapid_digital,
-        )
+        data = self.session.build_command(self._loop.time(), **targets)
         return self._sendto(data, peer)
 
     def close(self) -> None:
@@ -355,14 +342,13 @@ class EgmSensorEndpoint(_Endpoint):
         super().close()
 
 
-class EgmRobotEndpoint(_Endpoint):
+class EgmRobotEndpoint(_Endpoint[RobotSession]):
     """Robot side of one EGM channel (simulator, tests): sends feedback to the sensor's
     address and keeps the newest valid command (via a :class:`RobotSession`)."""
 
     def __init__(self, sensor_addr: Address, session: RobotSession) -> None:
-        super().__init__()
+        super().__init__(session)
         self.sensor_addr = sensor_addr
-        self.session = session
         self.latest: CommandReceived | None = None
         """Newest accepted command event."""
 
@@ -387,10 +373,6 @@ class EgmRobotEndpoint(_Endpoint):
     @property
     def latest_command(self) -> SensorCommand | None:
         return self.session.latest_command
-
-    @property
-    def drops(self) -> dict[str, int]:
-        return dict(self.session.drops)
 
     def _datagram(self, data: bytes, addr: Address) -> None:
         self.received += 1

@@ -5,8 +5,10 @@ models are built and the links, the recorder and zenoh are up:
 
 - garbage collector: one full collection, then ``gc.freeze()`` (everything alive after
   start-up moves to the permanent generation, which later collections do not traverse), and
-  no automatic full collections (generation-2 threshold out of reach); the young generations
-  still collect as usual. ``collect_when_idle()`` runs the full collection between tasks.
+  no automatic collections at all: a young collection (up to 1.3 ms measured for generation
+  1) would otherwise fall wherever an allocation trips it, between a feedback's arrival and
+  its reply. ``Collector.after_cycle`` runs them instead once the reply is sent, on the same
+  thresholds, and the full collection when the cell rests (between tasks).
 - ``sys.setswitchinterval``: how long the loop waits for the GIL held by another thread (a
   zenoh callback) before it forces a switch (Python's default 5 ms is more than a cycle).
 - optional, when the user grants it (``FORCEPLAN_RT_*``, see ``RealtimeOptions``):
@@ -34,15 +36,21 @@ import os
 import resource
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Final
 
-__all__ = ["RealtimeOptions", "busy_poll", "collect_when_idle", "prepare"]
+__all__ = ["Collector", "LockstepSpin", "RealtimeOptions", "busy_poll", "prepare"]
 
 log = logging.getLogger("forceplan.rt")
 
 NO_FULL_COLLECTIONS: Final = 1 << 30  # generation-2 threshold: never reached
+# At rest (no task, nothing owed) a full collection at most this often: tens of ms, while the
+# robot holds still. A daemon that runs for weeks never lets cyclic garbage pile up.
+FULL_AT_REST_PERIOD_S: Final = 60.0
+# A robot that streams faster than every 2 ms is a simulator in lockstep: EGM's fastest cycle
+# is 4 ms.
+FAST_PEER_GAP_S: Final = 0.002
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4  # Linux <sys/mman.h>
 
 
@@ -55,7 +63,10 @@ class RealtimeOptions:
     - ``FORCEPLAN_RT_MLOCK``: ``1`` to lock the process's memory;
     - ``FORCEPLAN_RT_GC``: ``0`` to leave the garbage collector alone;
     - ``FORCEPLAN_RT_SWITCH_INTERVAL_US``: the GIL switch interval (default 1000 µs);
-    - ``FORCEPLAN_RT_BUSY_POLL``: ``1`` to keep the loop polling instead of sleeping.
+    - ``FORCEPLAN_RT_BUSY_POLL``: ``1`` to keep the loop polling instead of sleeping;
+    - ``FORCEPLAN_RT_LOCKSTEP_SPIN``: ``1`` to poll between the cycles of a robot faster
+      than any real one (a lockstep sim; see ``LockstepSpin``). Off by default: on two
+      shared cores it halved the demo's speed while other work ran.
     """
 
     fifo_priority: int | None = None
@@ -64,6 +75,7 @@ class RealtimeOptions:
     freeze_gc: bool = True
     switch_interval_s: float | None = 1e-3
     busy_poll: bool = False
+    lockstep_spin: bool = False
 
     @classmethod
     def from_environ(cls, env: Mapping[str, str]) -> RealtimeOptions:
@@ -81,6 +93,7 @@ class RealtimeOptions:
             freeze_gc=_flag(env, "FORCEPLAN_RT_GC", True),
             switch_interval_s=1e-3 if interval_us is None else interval_us * 1e-6,
             busy_poll=_flag(env, "FORCEPLAN_RT_BUSY_POLL", False),
+            lockstep_spin=_flag(env, "FORCEPLAN_RT_LOCKSTEP_SPIN", False),
         )
 
 
@@ -152,24 +165,83 @@ async def busy_poll() -> None:
         await asyncio.sleep(0)
 
 
+class LockstepSpin:
+    """Poll, instead of sleeping, for the next feedback of a robot faster than any real one:
+    a simulator in lockstep, whose next feedback follows the reply by one step of its physics.
+    A core that sleeps through that step must be woken (the sender's kernel pays for it too)
+    and comes back with cold caches. A real-time robot (4 ms) never makes the loop spin."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self._newest: float | None = None
+        self.spin_s = 0.0
+        """How long the next wait polls: up to two of the last gaps, at most 2 ms."""
+
+    def saw(self, arrival: float) -> None:
+        """The newest feedback's arrival (`time.perf_counter()`), once per cycle."""
+        gap = 0.0 if self._newest is None else arrival - self._newest
+        self._newest = arrival
+        fast = self.enabled and 0.0 < gap < FAST_PEER_GAP_S
+        self.spin_s = min(2.0 * gap, FAST_PEER_GAP_S) if fast else 0.0
+
+    async def until_arrival(self, newest: Callable[[], float | None]) -> bool:
+        """Yield to the loop (which then polls its sockets without sleeping) until `newest()`
+        reports an arrival after the one last seen (True), or `spin_s` has passed (False)."""
+        if self.spin_s <= 0.0:
+            return False
+        seen, until = self._newest, time.perf_counter() + self.spin_s
+        while time.perf_counter() < until:
+            arrival = newest()
+            if arrival is not None and arrival != seen:
+                return True
+            await asyncio.sleep(0)
+        return False
+
+
 def _freeze_gc() -> str:
     start = time.perf_counter()
     gc.collect()
     gc.freeze()
     gen0, gen1, _ = gc.get_threshold()
     gc.set_threshold(gen0, gen1, NO_FULL_COLLECTIONS)
+    gc.disable()
     ms = (time.perf_counter() - start) * 1e3
     return (
-        f"gc: {gc.get_freeze_count()} start-up objects frozen ({ms:.0f} ms),"
-        f" no automatic full collections"
+        f"gc: {gc.get_freeze_count()} start-up objects frozen ({ms:.0f} ms), no automatic"
+        f" collections (the loop collects after each reply, and the whole heap at rest)"
     )
 
 
-def collect_when_idle() -> float:
-    """A full collection (between tasks, when a pause costs nothing); its duration, s."""
-    start = time.perf_counter()
-    gc.collect()
-    return time.perf_counter() - start
+class Collector:
+    """The collections the interpreter no longer triggers by itself (``prepare`` with
+    ``freeze_gc``), at the one point of a cycle where a pause costs no latency: after the
+    reply is sent. Without ``freeze_gc`` it does nothing and Python collects as usual."""
+
+    def __init__(self, enabled: bool, now: float) -> None:
+        self.enabled = enabled
+        self._last_full = now
+        self.young = 0
+        """Young collections run."""
+        self.full = 0
+        """Full collections run (at rest)."""
+
+    def after_cycle(self, resting: bool, now: float) -> None:
+        if not self.enabled:
+            return
+        gen0, gen1, _ = gc.get_threshold()
+        count0, count1, _ = gc.get_count()
+        if count0 >= gen0:  # what the interpreter would have done at its next allocation
+            gc.collect(1 if count1 >= gen1 else 0)
+            self.young += 1
+        if resting and now - self._last_full >= FULL_AT_REST_PERIOD_S:
+            gc.collect()
+            self._last_full = now
+            self.full += 1
+
+    def close(self) -> None:
+        """The interpreter collects by itself again (a daemon run inside a longer process)."""
+        if self.enabled:
+            gc.enable()
 
 
 def _pin(cpus: frozenset[int]) -> str:
