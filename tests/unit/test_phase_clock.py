@@ -1,0 +1,36 @@
+"""The task clock over more than one pause, and the reason a finished task retracts with,
+against the in-memory robot (robot time). Survivors of the mutation pass on phases.Track."""
+
+from __future__ import annotations
+
+import pytest
+
+from forceplan.service.core.supervisor import State
+
+from .test_cycle import _config, _robot
+
+OUTER_S = 0.04  # exp1's outer period: the clock is read on outer steps
+
+
+def test_two_pauses_both_stop_the_task_clock() -> None:
+    """τ = robot time since track − (time paused): 12 s in, two pauses of 1 s and 1.5 s with
+    1 s of tracking between and after them give τ = τ₀ + 2 s."""
+    robot = _robot(_config(duration=30.0))
+    robot.run(12.0)
+    controller = robot.controller
+    assert controller.state is State.TRACK
+    before = controller.task_time
+    for pause in (1.0, 1.5):
+        controller.task.paused = True
+        robot.run(pause)
+        controller.task.paused = False
+        robot.run(1.0)
+    assert controller.task_time == pytest.approx(before + 2.0, abs=3 * OUTER_S)
+
+
+def test_a_finished_task_retracts_with_its_reason() -> None:
+    robot = _robot(_config(duration=2.0))
+    robot.run(14.0)
+    transitions = robot.controller.supervisor.take_transitions()
+    [finished] = [t for t in transitions if (t.source, t.target) == (State.TRACK, State.RETRACT)]
+    assert finished.reason == "task finished"
