@@ -3,6 +3,9 @@ against the in-memory robot (robot time). Survivors of the mutation pass on phas
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
 
 from forceplan.service.core.supervisor import State
@@ -34,3 +37,27 @@ def test_a_finished_task_retracts_with_its_reason() -> None:
     transitions = robot.controller.supervisor.take_transitions()
     [finished] = [t for t in transitions if (t.source, t.target) == (State.TRACK, State.RETRACT)]
     assert finished.reason == "task finished"
+
+
+def test_tracking_feeds_forward_the_paths_speed_and_a_pause_none() -> None:
+    """exp1's circle x_0 = c + r sin(2πτ/T) e1 + r cos(2πτ/T) e2 (r = 40 mm, T = 60 s) moves
+    at r 2π/T = 4.19 mm/s along x_0' = r ω (cos(ωτ) e1 − sin(ωτ) e2); paused, nothing."""
+    robot = _robot(_config(duration=30.0))
+    robot.run(12.0)
+    controller = robot.controller
+    assert controller.state is State.TRACK
+    step = robot.step()
+    while not step.record.outer:
+        step = robot.step()
+    radius, omega = 0.040, 2.0 * math.pi / 60.0
+    tau = controller.task_time
+    e1 = np.array([1.0, 0.0, 0.0])
+    e2 = np.cross(robot.normal, e1)
+    expected = radius * omega * (math.cos(omega * tau) * e1 - math.sin(omega * tau) * e2)
+    speeds = step.target.cartesian_speeds
+    assert speeds is not None
+    assert speeds[:3] == pytest.approx(expected, abs=2e-5)
+    controller.task.paused = True
+    robot.run(0.2)
+    paused = robot.step().target.cartesian_speeds
+    assert paused is not None and not paused.any()
