@@ -61,3 +61,29 @@ def test_tracking_feeds_forward_the_paths_speed_and_a_pause_none() -> None:
     robot.run(0.2)
     paused = robot.step().target.cartesian_speeds
     assert paused is not None and not paused.any()
+
+
+def test_the_descent_slows_to_the_contact_speed_near_the_surface() -> None:
+    """approach_speed 10 mm/s, contact_speed 2 mm/s, slow band 5 mm, ramp 5 mm, from 20 mm
+    above the plane: the reference moves along −n at 10 mm/s until 10 mm above it, and at
+    2 mm/s over the last 5 mm, where it touches."""
+    config = _config(duration=30.0)
+    approach = config.surface_task.approach.model_copy(
+        update={"approach_speed": 0.01, "contact_speed": 0.002, "slow_band": 0.005}
+    )
+    config = config.model_copy(
+        update={"task": config.task.model_copy(update={"approach": approach})}
+    )
+    robot = _robot(config)
+    speeds: list[float] = []
+    for _ in range(round(20.0 / 0.004)):
+        step = robot.step()
+        if step.record.state is State.CONTACT:
+            break
+        v = step.target.cartesian_speeds
+        if step.record.outer and v is not None and v[:3].any():
+            speeds.append(float(-(v[:3] @ robot.normal)))  # along −n
+    else:
+        pytest.fail("no contact")
+    assert max(speeds) == pytest.approx(0.01)
+    assert speeds[-1] == pytest.approx(0.002)
