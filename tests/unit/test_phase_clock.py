@@ -87,3 +87,26 @@ def test_the_descent_slows_to_the_contact_speed_near_the_surface() -> None:
         pytest.fail("no contact")
     assert max(speeds) == pytest.approx(0.01)
     assert speeds[-1] == pytest.approx(0.002)
+
+
+def test_contact_is_confirmed_on_the_second_cycle_above_the_threshold() -> None:
+    """exp1: contact_force 0.5 N, contact_cycles 2 (the default): the first robot cycle above
+    0.5 N is still the approach, the second is contact. The descent's reference is its own
+    nominal (x_0 = x_d)."""
+    robot = _robot(_config(duration=30.0))
+    records = robot.run(12.0)
+    first = next(i for i, r in enumerate(records) if r.f[2] > 0.5)
+    assert records[first].state is State.APPROACH
+    assert records[first + 1].f[2] > 0.5
+    assert records[first + 1].state is State.CONTACT
+    descent = [r for r in records[:first] if r.outer and r.state is State.APPROACH]
+    assert np.array_equal(descent[-1].x_0, descent[-1].x_d)
+
+
+def test_no_contact_faults_after_clearance_and_max_travel() -> None:
+    """20 mm of clearance + 60 mm of max_travel (the default) without a surface."""
+    robot = _robot(_config())
+    robot.surface_present = False
+    robot.run(40.0)
+    assert robot.controller.state is State.FAULT
+    assert robot.controller.supervisor.fault_reason == "no contact after 80 mm of descent"
