@@ -110,3 +110,12 @@ def test_no_contact_faults_after_clearance_and_max_travel() -> None:
     robot.run(40.0)
     assert robot.controller.state is State.FAULT
     assert robot.controller.supervisor.fault_reason == "no contact after 80 mm of descent"
+
+
+def test_contact_claimed_far_below_the_nominal_surface_says_below() -> None:
+    robot = _robot(_config())
+    robot.point = robot.point - robot.normal * 0.015  # the real surface is 15 mm lower
+    robot.run(20.0)
+    assert robot.controller.state is State.FAULT
+    reason = robot.controller.supervisor.fault_reason or ""
+    assert " mm below the nominal surface" in reason, reason
