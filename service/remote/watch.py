@@ -82,8 +82,9 @@ def _lines(watcher: StateWatcher, args: argparse.Namespace, deadline: float | No
         if now_alive != alive and (now_alive or time.monotonic() > unsure_until):
             alive = now_alive
             _emit(args, {"daemon_alive": alive}, f"daemon {'up' if alive else 'not seen'}")
-        for arm, message in watcher.take_changes():
-            _emit(args, {"arm": arm, **_plain(message)}, state_line(arm, message))
+        if alive is not None:  # a state can come before the token: the daemon's line first
+            for arm, message in watcher.take_changes():
+                _emit(args, {"arm": arm, **_plain(message)}, state_line(arm, message))
         time.sleep(POLL_S)
 
 
