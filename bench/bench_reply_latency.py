@@ -52,29 +52,11 @@ from tests.integration.processes import running_cell
 ROWS = (("p50", "p50"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))
 
 
-def _echo(sock: socket.socket, idle_s: float) -> int:
-    """Answer every feedback with its own joints until the robot is silent for `idle_s`."""
-    sock.settimeout(idle_s)
-    msg, out = pb.EgmRobot(), pb.EgmSensor()
-    out.header.mtype = pb.EgmHeader.MSGTYPE_CORRECTION
-    n = 0
-    while True:
-        try:
-            data, addr = sock.recvfrom(65536)
-        except TimeoutError:
-            return n
-        msg.ParseFromString(data)
-        out.header.seqno = n
-        del out.planned.joints.joints[:]
-        out.planned.joints.joints.extend(msg.feedBack.joints.joints)
-        sock.sendto(out.SerializeToString(), addr)
-        n += 1
-
-
-def _replay(sock: socket.socket, idle_s: float, targets: dict[int, list[float]]) -> int:
-    """Like `_echo`, but answer the feedback of robot time tm (ms) with the joints (ABB axes,
-    degrees) the daemon sent for it, where it sent any: the sim then does the same physics as
-    under the daemon (contact included) while the sensor side costs what an echo costs."""
+def _echo(sock: socket.socket, idle_s: float, targets: dict[int, list[float]]) -> int:
+    """Answer every feedback until the robot is silent for `idle_s`: with the joints (ABB axes,
+    degrees) in `targets` for its robot time tm (ms) where there are any (the replay: the sim
+    then does the daemon run's physics, contact included, for what an echo costs), else with
+    the feedback's own joints (the echo: `targets` empty)."""
     sock.settimeout(idle_s)
     msg, out = pb.EgmRobot(), pb.EgmSensor()
     out.header.mtype = pb.EgmHeader.MSGTYPE_CORRECTION
@@ -129,10 +111,7 @@ def run_echo(
             config, probe.port, "--duration", str(duration), "--stats", str(stats), *mode
         )
         _pin_to(SENSOR_CPU if pin else None)
-        if targets is None:
-            _echo(probe.sock, idle_s=3.0)
-        else:
-            _replay(probe.sock, 3.0, targets)
+        _echo(probe.sock, 3.0, targets or {})
         os.sched_setaffinity(0, everywhere)
         text, _ = proc.communicate(timeout=60)
     return text.strip().splitlines()[-1]
