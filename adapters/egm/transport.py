@@ -74,7 +74,7 @@ def kernel_drops(sock: socket.socket) -> int | None:
 _REPORTED_DROPS = frozenset({"foreign_address", "foreign_peer", "implausible"})
 
 
-def _expire(waiter: asyncio.Future[None]) -> None:
+def _resolve(waiter: asyncio.Future[None]) -> None:
     if not waiter.done():
         waiter.set_result(None)
 
@@ -164,8 +164,7 @@ class _Endpoint(AsyncClosing, Generic[_Session]):
 
     def _wake(self) -> None:
         for waiter in self._waiters:
-            if not waiter.done():
-                waiter.set_result(None)
+            _resolve(waiter)
 
     @property
     def superseded(self) -> int:
@@ -182,7 +181,7 @@ class _Endpoint(AsyncClosing, Generic[_Session]):
             raise EgmClosedError("endpoint closed")
         waiter: asyncio.Future[None] = self._loop.create_future()
         self._waiters.append(waiter)
-        timer = None if timeout is None else self._loop.call_later(timeout, _expire, waiter)
+        timer = None if timeout is None else self._loop.call_later(timeout, _resolve, waiter)
         try:
             await waiter
         finally:

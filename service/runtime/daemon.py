@@ -214,7 +214,8 @@ class Daemon:
                 if not have_feedback:
                     return
             self._collector.after_cycle(self.cell.resting, time.monotonic())
-            await self._spin.until_arrival(lambda: newest_arrival(self.links.values()))
+            if self._spin.spin_s > 0.0:  # only a lockstep robot, and only when asked for
+                await self._spin.until_arrival(lambda: newest_arrival(self.links.values()))
             states = await self._next_states(timeout if have_feedback else 0.25)
             received = time.perf_counter()
             self._record_link_events(recorder)
