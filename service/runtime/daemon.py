@@ -31,14 +31,9 @@ from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link, newest_arrival
 from forceplan.service.runtime.load_results import event_detail, write_tool_toml
+from forceplan.service.runtime.lockstep_spin import LockstepSpin
 from forceplan.service.runtime.progress import ProgressLines
-from forceplan.service.runtime.rt import (
-    Collector,
-    LockstepSpin,
-    RealtimeOptions,
-    busy_poll,
-    prepare,
-)
+from forceplan.service.runtime.rt import Collector, RealtimeOptions, busy_poll, prepare
 from forceplan.service.runtime.task_files import TaskFiles, exit_line, task_meta
 
 log = logging.getLogger("forceplan.daemon")
@@ -91,7 +86,7 @@ class Daemon:
         self._ran_task = False
         self._recorder: Recorder | None = None
         self._collector = Collector(False, 0.0)  # until the loop's start-up is over
-        self._spin = LockstepSpin(False)
+        self._spin = LockstepSpin("off")
         self._task_files = TaskFiles()
         self._robot_t = 0.0  # robot time of the newest step
         self._progress = ProgressLines()
@@ -137,7 +132,7 @@ class Daemon:
                 realtime = RealtimeOptions.from_environ(os.environ)
                 prepare(realtime)  # GC frozen, RT if granted
                 self._collector = Collector(realtime.freeze_gc, time.monotonic())
-                self._spin = LockstepSpin(realtime.lockstep_spin and not realtime.busy_poll)
+                self._spin = LockstepSpin("off" if realtime.busy_poll else realtime.lockstep_spin)
                 spinner = asyncio.create_task(busy_poll()) if realtime.busy_poll else None
                 self._announce_ready()
                 try:
@@ -154,6 +149,8 @@ class Daemon:
             self._recorder = None
             for line in exit_lines(self.cell, self.control.cycles, self._link_drops, recording):
                 log.info("%s", line)
+            if spun := self._spin.summary():
+                log.info("%s", spun)
             for link in self.links.values():
                 await link.close()
             for force in self.forces.values():

@@ -36,11 +36,13 @@ import os
 import resource
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
-__all__ = ["Collector", "LockstepSpin", "RealtimeOptions", "busy_poll", "prepare"]
+from forceplan.service.runtime.lockstep_spin import SpinMode
+
+__all__ = ["Collector", "RealtimeOptions", "busy_poll", "prepare"]
 
 log = logging.getLogger("forceplan.rt")
 
@@ -48,9 +50,6 @@ NO_FULL_COLLECTIONS: Final = 1 << 30  # generation-2 threshold: never reached
 # At rest (no task, nothing owed) a full collection at most this often: tens of ms, while the
 # robot holds still. A daemon that runs for weeks never lets cyclic garbage pile up.
 FULL_AT_REST_PERIOD_S: Final = 60.0
-# A robot that streams faster than every 2 ms is a simulator in lockstep: EGM's fastest cycle
-# is 4 ms.
-FAST_PEER_GAP_S: Final = 0.002
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4  # Linux <sys/mman.h>
 
 
@@ -64,9 +63,9 @@ class RealtimeOptions:
     - ``FORCEPLAN_RT_GC``: ``0`` to leave the garbage collector alone;
     - ``FORCEPLAN_RT_SWITCH_INTERVAL_US``: the GIL switch interval (default 1000 µs);
     - ``FORCEPLAN_RT_BUSY_POLL``: ``1`` to keep the loop polling instead of sleeping;
-    - ``FORCEPLAN_RT_LOCKSTEP_SPIN``: ``1`` to poll between the cycles of a robot faster
-      than any real one (a lockstep sim; see ``LockstepSpin``). Off by default: on two
-      shared cores it halved the demo's speed while other work ran.
+    - ``FORCEPLAN_RT_LOCKSTEP_SPIN``: between the cycles of a robot faster than any real
+      one (a lockstep sim), ``auto`` (the default) polls when measured to pay, ``1`` always,
+      ``0`` never (see ``lockstep_spin.LockstepSpin``).
     """
 
     fifo_priority: int | None = None
@@ -75,7 +74,7 @@ class RealtimeOptions:
     freeze_gc: bool = True
     switch_interval_s: float | None = 1e-3
     busy_poll: bool = False
-    lockstep_spin: bool = False
+    lockstep_spin: SpinMode = "auto"
 
     @classmethod
     def from_environ(cls, env: Mapping[str, str]) -> RealtimeOptions:
@@ -93,7 +92,7 @@ class RealtimeOptions:
             freeze_gc=_flag(env, "FORCEPLAN_RT_GC", True),
             switch_interval_s=1e-3 if interval_us is None else interval_us * 1e-6,
             busy_poll=_flag(env, "FORCEPLAN_RT_BUSY_POLL", False),
-            lockstep_spin=_flag(env, "FORCEPLAN_RT_LOCKSTEP_SPIN", False),
+            lockstep_spin=_spin_mode(env.get("FORCEPLAN_RT_LOCKSTEP_SPIN", "")),
         )
 
 
@@ -116,6 +115,17 @@ def _flag(env: Mapping[str, str], name: str, default: bool) -> bool:
     if text in ("0", "false", "no", "off"):
         return False
     raise ValueError(f"{name} must be 0 or 1, got {text!r}")
+
+
+def _spin_mode(text: str) -> SpinMode:
+    text = text.strip().lower()
+    if text in ("", "auto"):
+        return "auto"
+    if text in ("1", "true", "yes", "on"):
+        return "on"
+    if text in ("0", "false", "no", "off"):
+        return "off"
+    raise ValueError(f"FORCEPLAN_RT_LOCKSTEP_SPIN must be auto, 0 or 1, got {text!r}")
 
 
 def _cpus(text: str) -> frozenset[int] | None:
@@ -163,39 +173,6 @@ async def busy_poll() -> None:
     sockets without a timeout, so the loop's thread never sleeps (cancel it to stop)."""
     while True:
         await asyncio.sleep(0)
-
-
-class LockstepSpin:
-    """Poll, instead of sleeping, for the next feedback of a robot faster than any real one:
-    a simulator in lockstep, whose next feedback follows the reply by one step of its physics.
-    A core that sleeps through that step must be woken (the sender's kernel pays for it too)
-    and comes back with cold caches. A real-time robot (4 ms) never makes the loop spin."""
-
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
-        self._newest: float | None = None
-        self.spin_s = 0.0
-        """How long the next wait polls: up to two of the last gaps, at most 2 ms."""
-
-    def saw(self, arrival: float) -> None:
-        """The newest feedback's arrival (`time.perf_counter()`), once per cycle."""
-        gap = 0.0 if self._newest is None else arrival - self._newest
-        self._newest = arrival
-        fast = self.enabled and 0.0 < gap < FAST_PEER_GAP_S
-        self.spin_s = min(2.0 * gap, FAST_PEER_GAP_S) if fast else 0.0
-
-    async def until_arrival(self, newest: Callable[[], float | None]) -> bool:
-        """Yield to the loop (which then polls its sockets without sleeping) until `newest()`
-        reports an arrival after the one last seen (True), or `spin_s` has passed (False)."""
-        if self.spin_s <= 0.0:
-            return False
-        seen, until = self._newest, time.perf_counter() + self.spin_s
-        while time.perf_counter() < until:
-            arrival = newest()
-            if arrival is not None and arrival != seen:
-                return True
-            await asyncio.sleep(0)
-        return False
 
 
 def _freeze_gc() -> str:

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from forceplan.service.runtime.rt import LockstepSpin, RealtimeOptions, busy_poll
+from forceplan.service.runtime.rt import RealtimeOptions, busy_poll
 from tests.integration.processes import REPO
 
 PROBE = """
@@ -176,41 +176,3 @@ def test_busy_poll_keeps_the_loop_awake_and_its_timers_running() -> None:
     assert idle_fired and busy_fired
     assert idle < 0.05  # a sleeping loop costs nothing
     assert busy > 0.1 and busy > 4 * idle  # a polling one spends the core (even when shared)
-
-
-def test_lockstep_spin_only_for_a_robot_faster_than_any_real_one() -> None:
-    spin = LockstepSpin(enabled=True)
-    spin.saw(10.000)
-    assert spin.spin_s == 0.0  # one arrival: no pace yet
-    spin.saw(10.004)
-    assert spin.spin_s == 0.0  # a 4 ms robot: sleep as usual
-    spin.saw(10.0045)
-    assert spin.spin_s == pytest.approx(0.001)  # two gaps of 0.5 ms
-    spin.saw(10.0060)
-    assert spin.spin_s == pytest.approx(0.002)  # 1.5 ms gap: capped at 2 ms
-    off = LockstepSpin(enabled=False)
-    off.saw(1.0)
-    off.saw(1.0005)
-    assert off.spin_s == 0.0
-    assert RealtimeOptions.from_environ({}).lockstep_spin is False
-    assert RealtimeOptions.from_environ({"FORCEPLAN_RT_LOCKSTEP_SPIN": "1"}).lockstep_spin
-
-
-def test_lockstep_spin_returns_on_an_arrival_or_after_its_time() -> None:
-    async def main() -> tuple[bool, bool, float]:
-        spin = LockstepSpin(enabled=True)
-        spin.saw(1.0)
-        spin.saw(1.001)
-        spin.spin_s = 5.0  # long enough that only the arrival can end it, however busy
-        newest = [1.001]
-        loop = asyncio.get_running_loop()
-        loop.call_soon(lambda: newest.__setitem__(0, 1.0015))  # an arrival, one pass later
-        woken = await spin.until_arrival(lambda: newest[0])
-        spin.saw(newest[0])  # 0.5 ms gap: spin up to 1 ms, and nothing arrives
-        start = time.perf_counter()
-        arrived = await spin.until_arrival(lambda: newest[0])
-        return woken, arrived, time.perf_counter() - start
-
-    woken, arrived, gave_up = asyncio.run(main())
-    assert woken and not arrived
-    assert 0.0009 < gave_up < 0.5  # polled its 1 ms, then returned (generous on a busy machine)
