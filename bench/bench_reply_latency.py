@@ -3,7 +3,7 @@ daemon running exp1, in one run; both, and their ratio.
 
     .venv/bin/python bench/bench_reply_latency.py [--duration 600] [--rate 250]
         [--config configs/exp1_rigid_circle_long.toml] [--lockstep] [--out DIR]
-        [--pin] [--busy-poll] [--replay]
+        [--pin] [--busy-poll] [--replay] [--echo-polls]
 
 The sim (`forceplan sim ... --stats FILE`, its own process) measures, per cycle, the time from
 sending its feedback to the arrival of the first reply (kernel receive timestamps), and the
@@ -17,7 +17,9 @@ are printed too.
 `--pin` puts the sim on CPU 0 and the sensor side (the echo loop, the daemon's loop thread by
 FORCEPLAN_RT_CPUS=1) on CPU 1: the sim on the other core, as a robot controller is another
 computer. `--busy-poll` runs the daemon with FORCEPLAN_RT_BUSY_POLL=1 (its loop never sleeps;
-the echo client stays a plain blocking receive).
+the echo client stays a plain blocking receive). `--echo-polls` makes the echo and replay
+clients poll a non-blocking socket instead: the floor of a client that never sleeps, as the
+daemon does not between a lockstep sim's cycles while the machine has a core to spare.
 
 `--replay` adds run 3: the echo loop, but answering each feedback with the joints the daemon
 sent for that robot time in run 2 (from its recording). The echo leaves the arm at rest in free
@@ -52,20 +54,29 @@ from tests.integration.processes import running_cell
 ROWS = (("p50", "p50"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))
 
 
-def _echo(sock: socket.socket, idle_s: float, targets: dict[int, list[float]]) -> int:
+def _echo(
+    sock: socket.socket, idle_s: float, targets: dict[int, list[float]], polls: bool = False
+) -> int:
     """Answer every feedback until the robot is silent for `idle_s`: with the joints (ABB axes,
     degrees) in `targets` for its robot time tm (ms) where there are any (the replay: the sim
     then does the daemon run's physics, contact included, for what an echo costs), else with
-    the feedback's own joints (the echo: `targets` empty)."""
-    sock.settimeout(idle_s)
+    the feedback's own joints (the echo: `targets` empty). `polls`: a non-blocking receive in a
+    loop instead of sleeping in it (as the daemon does between a lockstep sim's cycles)."""
+    sock.settimeout(0.0 if polls else idle_s)
     msg, out = pb.EgmRobot(), pb.EgmSensor()
     out.header.mtype = pb.EgmHeader.MSGTYPE_CORRECTION
     n = 0
+    heard = time.perf_counter()
     while True:
         try:
             data, addr = sock.recvfrom(65536)
+        except BlockingIOError:
+            if time.perf_counter() - heard > idle_s:
+                return n
+            continue
         except TimeoutError:
             return n
+        heard = time.perf_counter()
         msg.ParseFromString(data)
         out.header.seqno = n
         del out.planned.joints.joints[:]
@@ -100,6 +111,7 @@ def run_echo(
     lockstep: bool,
     pin: bool,
     targets: dict[int, list[float]] | None = None,
+    polls: bool = False,
 ) -> str:
     """The sim answered by the echo client (or, given `targets`, the replay client); returns
     the sim's summary line."""
@@ -111,7 +123,7 @@ def run_echo(
             config, probe.port, "--duration", str(duration), "--stats", str(stats), *mode
         )
         _pin_to(SENSOR_CPU if pin else None)
-        _echo(probe.sock, 3.0, targets or {})
+        _echo(probe.sock, 3.0, targets or {}, polls)
         os.sched_setaffinity(0, everywhere)
         text, _ = proc.communicate(timeout=60)
     return text.strip().splitlines()[-1]
@@ -145,10 +157,24 @@ def run_daemon(
 
 
 def _speed(summary: str) -> str:
+    speed = _speed_of(summary)
+    return "?" if speed is None else f"{speed:.1f}x real time"
+
+
+def _speed_of(summary: str) -> float | None:
     m = re.search(r"\(([\d.]+) s simulated, ([\d.]+) s wall\)", summary)
-    if not m:
-        return "?"
-    return f"{float(m.group(1)) / float(m.group(2)):.1f}x real time"
+    return None if not m else float(m.group(1)) / float(m.group(2))
+
+
+def _speed_ratio(summary: str, baseline: str) -> str:
+    speed, base = _speed_of(summary), _speed_of(baseline)
+    return "?" if speed is None or not base else f"{speed / base:.2f}"
+
+
+def _daemon_line(log: Path, marker: str) -> str:
+    """The daemon log's last line holding `marker`, from the marker on."""
+    lines = [line for line in log.read_text().splitlines() if marker in line]
+    return lines[-1][lines[-1].index(marker) :] if lines else f"{marker}(no line in its log)"
 
 
 def _daemon_view(out: Path) -> str:
@@ -191,6 +217,11 @@ def main() -> None:
     parser.add_argument("--pin", action="store_true", help="sim on CPU 0, sensor side on 1")
     parser.add_argument("--busy-poll", action="store_true", help="the daemon's loop polls")
     parser.add_argument(
+        "--echo-polls",
+        action="store_true",
+        help="the echo and replay clients poll their socket instead of sleeping in it",
+    )
+    parser.add_argument(
         "--replay",
         action="store_true",
         help="a third run: the sim answered with the daemon's recorded targets (same physics)",
@@ -205,7 +236,11 @@ def main() -> None:
     print(f"machine: {machine()}")
     print(f"{args.config.name}, {mode}, {args.duration:g} s per run, daemon at {args.rate:g} Hz")
     print(f"daemon environment: {realtime or 'none'}; sim pinned: {args.pin}")
-    echo_sum = run_echo(args.config, args.duration, out / "echo.json", args.lockstep, args.pin)
+    print(f"echo and replay clients: {'polling' if args.echo_polls else 'blocking'} receive")
+    echo_sum = run_echo(
+        args.config, args.duration, out / "echo.json", args.lockstep, args.pin, None,
+        args.echo_polls,
+    )  # fmt: skip
     daemon_sum = run_daemon(
         args.config,
         args.duration,
@@ -228,14 +263,18 @@ def main() -> None:
         coupled = load_experiment(args.config).cell.arms[0].j23_coupled
         targets = replay_targets(out / "daemon" / "run.mcap", coupled)
         replay_sum = run_echo(
-            args.config, args.duration, out / "replay.json", args.lockstep, args.pin, targets
-        )
+            args.config, args.duration, out / "replay.json", args.lockstep, args.pin, targets,
+            args.echo_polls,
+        )  # fmt: skip
         replay = json.loads((out / "replay.json").read_text())["arms"]["rob1"]
         _print("replay", replay)
     if args.lockstep:
         print(f"speed: echo {_speed(echo_sum)}, daemon {_speed(daemon_sum)}")
+        print(f"speed ratio daemon / echo: {_speed_ratio(daemon_sum, echo_sum)} (target 0.7)")
         if args.replay:
             print(f"speed: replay of the daemon's targets {_speed(replay_sum)}")
+            print(f"speed ratio daemon / replay: {_speed_ratio(daemon_sum, replay_sum)}")
+        print(f"daemon's {_daemon_line(out / 'daemon' / 'daemon.log', 'lockstep: ')}")
     print(_daemon_view(out / "daemon"))
     print(f"sim (echo):   {echo_sum}")
     print(f"sim (daemon): {daemon_sum}")
