@@ -3,7 +3,7 @@ daemon running exp1, in one run; both, and their ratio.
 
     .venv/bin/python bench/bench_reply_latency.py [--duration 600] [--rate 250]
         [--config configs/exp1_rigid_circle_long.toml] [--lockstep] [--out DIR]
-        [--pin] [--busy-poll] [--replay] [--echo-polls]
+        [--pin] [--busy-poll] [--replay] [--echo-polls] [--rounds N]
 
 The sim (`forceplan sim ... --stats FILE`, its own process) measures, per cycle, the time from
 sending its feedback to the arrival of the first reply (kernel receive timestamps), and the
@@ -20,6 +20,9 @@ computer. `--busy-poll` runs the daemon with FORCEPLAN_RT_BUSY_POLL=1 (its loop 
 the echo client stays a plain blocking receive). `--echo-polls` makes the echo and replay
 clients poll a non-blocking socket instead: the floor of a client that never sleeps, as the
 daemon does not between a lockstep sim's cycles while the machine has a core to spare.
+
+`--rounds N` runs echo then daemon N times, alternating, and prints each round's ratios and
+their median: a VM whose speed drifts over minutes moves both clients of a round alike.
 
 `--replay` adds run 3: the echo loop, but answering each feedback with the joints the daemon
 sent for that robot time in run 2 (from its recording). The echo leaves the arm at rest in free
@@ -167,8 +170,13 @@ def _speed_of(summary: str) -> float | None:
 
 
 def _speed_ratio(summary: str, baseline: str) -> str:
+    ratio = _ratio_of(summary, baseline)
+    return "?" if np.isnan(ratio) else f"{ratio:.2f}"
+
+
+def _ratio_of(summary: str, baseline: str) -> float:
     speed, base = _speed_of(summary), _speed_of(baseline)
-    return "?" if speed is None or not base else f"{speed / base:.2f}"
+    return float("nan") if speed is None or not base else speed / base
 
 
 def _daemon_line(log: Path, marker: str) -> str:
@@ -205,7 +213,7 @@ def _us(value: float | None) -> str:
     return "   n/a" if value is None else f"{value:7.1f} us"
 
 
-def main() -> None:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0, help="simulated s per run")
     parser.add_argument("--rate", type=float, default=250.0, help="daemon's outer rate, Hz")
@@ -226,38 +234,32 @@ def main() -> None:
         action="store_true",
         help="a third run: the sim answered with the daemon's recorded targets (same physics)",
     )
-    args = parser.parse_args()
-    realtime = {"FORCEPLAN_RT_CPUS": str(SENSOR_CPU)} if args.pin else {}
-    if args.busy_poll:
-        realtime["FORCEPLAN_RT_BUSY_POLL"] = "1"
-    out = args.out or Path(tempfile.mkdtemp(prefix="forceplan-reply-"))
+    parser.add_argument(
+        "--rounds", type=int, default=1, help="echo then daemon, this many times (alternating)"
+    )
+    return parser
+
+
+def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> dict[str, float]:
+    """Echo, daemon (and replay): their figures printed; the round's ratios returned."""
     out.mkdir(parents=True, exist_ok=True)
-    mode = "lockstep" if args.lockstep else "real time"
-    print(f"machine: {machine()}")
-    print(f"{args.config.name}, {mode}, {args.duration:g} s per run, daemon at {args.rate:g} Hz")
-    print(f"daemon environment: {realtime or 'none'}; sim pinned: {args.pin}")
-    print(f"echo and replay clients: {'polling' if args.echo_polls else 'blocking'} receive")
     echo_sum = run_echo(
         args.config, args.duration, out / "echo.json", args.lockstep, args.pin, None,
         args.echo_polls,
     )  # fmt: skip
     daemon_sum = run_daemon(
-        args.config,
-        args.duration,
-        out / "daemon.json",
-        args.rate,
-        out / "daemon",
-        args.lockstep,
-        realtime,
-    )
+        args.config, args.duration, out / "daemon.json", args.rate, out / "daemon",
+        args.lockstep, realtime,
+    )  # fmt: skip
     echo = json.loads((out / "echo.json").read_text())["arms"]["rob1"]
     daemon = json.loads((out / "daemon.json").read_text())["arms"]["rob1"]
     _print("echo", echo)
     _print("daemon", daemon)
-    ratios = []
+    ratios, found = [], {}
     for label, key in ROWS:
         e, d = echo["reply_latency_us"][key], daemon["reply_latency_us"][key]
         ratios.append(f"{label} {d / e:.2f}" if e and d else f"{label} n/a")
+        found[f"latency {label}"] = d / e if e and d else float("nan")
     print(f"ratio daemon / echo: {'  '.join(ratios)}")
     if args.replay:
         coupled = load_experiment(args.config).cell.arms[0].j23_coupled
@@ -271,6 +273,7 @@ def main() -> None:
     if args.lockstep:
         print(f"speed: echo {_speed(echo_sum)}, daemon {_speed(daemon_sum)}")
         print(f"speed ratio daemon / echo: {_speed_ratio(daemon_sum, echo_sum)} (target 0.7)")
+        found["speed"] = _ratio_of(daemon_sum, echo_sum)
         if args.replay:
             print(f"speed: replay of the daemon's targets {_speed(replay_sum)}")
             print(f"speed ratio daemon / replay: {_speed_ratio(daemon_sum, replay_sum)}")
@@ -280,6 +283,32 @@ def main() -> None:
     print(f"sim (daemon): {daemon_sum}")
     if args.replay:
         print(f"sim (replay): {replay_sum}")
+    return found
+
+
+def main() -> None:
+    args = _parser().parse_args()
+    realtime = {"FORCEPLAN_RT_CPUS": str(SENSOR_CPU)} if args.pin else {}
+    if args.busy_poll:
+        realtime["FORCEPLAN_RT_BUSY_POLL"] = "1"
+    out = args.out or Path(tempfile.mkdtemp(prefix="forceplan-reply-"))
+    mode = "lockstep" if args.lockstep else "real time"
+    print(f"machine: {machine()}")
+    print(f"{args.config.name}, {mode}, {args.duration:g} s per run, daemon at {args.rate:g} Hz")
+    print(f"daemon environment: {realtime or 'none'}; sim pinned: {args.pin}")
+    print(f"echo and replay clients: {'polling' if args.echo_polls else 'blocking'} receive")
+    rounds = []
+    for index in range(args.rounds):
+        if args.rounds > 1:
+            print(f"-- round {index + 1} of {args.rounds} (load {os.getloadavg()[0]:.2f})")
+        rounds.append(
+            one_round(args, out if args.rounds == 1 else out / f"round{index + 1}", realtime)
+        )
+    if args.rounds > 1:
+        for key in rounds[0]:
+            values = [r[key] for r in rounds]
+            listed = ", ".join(f"{v:.2f}" for v in values)
+            print(f"{key} ratio daemon / echo by round: {listed}; median {np.median(values):.2f}")
     print(f"files: {out}")
 
 
