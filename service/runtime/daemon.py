@@ -141,6 +141,7 @@ class Daemon:
                     if spinner is not None:
                         spinner.cancel()
                     self._collector.close()
+                    self._spin.log_summary()
                     recording = self._task_files.status(recorder)
                     self._recorder = None
         finally:
@@ -149,8 +150,6 @@ class Daemon:
             self._recorder = None
             for line in exit_lines(self.cell, self.control.cycles, self._link_drops, recording):
                 log.info("%s", line)
-            if spun := self._spin.summary():
-                log.info("%s", spun)
             for link in self.links.values():
                 await link.close()
             for force in self.forces.values():
@@ -247,7 +246,7 @@ class Daemon:
             self._record_loads(recorder)  # load identification (branch loadid): event and file
             if self.options.progress_json and received - last_progress > PROGRESS_PERIOD_S:
                 last_progress = received
-                self._print_progress(steps)
+                self._progress.write(progress_line(steps, self.cell, self.config.task.duration))
             if self._finished(steps):
                 return
 
@@ -301,18 +300,19 @@ class Daemon:
         over, whether the robot still speaks or went silent: nobody is left to start another."""
         return self.options.exit_when_done and self._ran_task and self.cell.resting
 
-    def _print_progress(self, steps: dict[str, ArmStep]) -> None:
-        arms = {
-            name: {
-                "t": round(step.record.t, 3),
-                "state": str(step.record.state),
-                "task_t": round(self.cell.arms[name].task_time, 3),
-                "force": round(float(step.record.f[2]), 3),
-            }
-            for name, step in steps.items()
+
+def progress_line(steps: dict[str, ArmStep], cell: Cell, duration: float) -> str:
+    """`--progress-json`'s line: per arm robot time, state, task time and normal force."""
+    arms = {
+        name: {
+            "t": round(step.record.t, 3),
+            "state": str(step.record.state),
+            "task_t": round(cell.arms[name].task_time, 3),
+            "force": round(float(step.record.f[2]), 3),
         }
-        line = {"progress": arms, "duration": self.config.task.duration}
-        self._progress.write(json.dumps(line))
+        for name, step in steps.items()
+    }
+    return json.dumps({"progress": arms, "duration": duration})
 
 
 def with_overrides(config: ExperimentConfig, options: DaemonOptions) -> ExperimentConfig:

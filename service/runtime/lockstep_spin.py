@@ -139,6 +139,10 @@ class LockstepSpin:
             await asyncio.sleep(0)
         return False
 
+    def log_summary(self) -> None:
+        if line := self.summary():
+            log.info("%s", line)
+
     def summary(self) -> str | None:
         """One line for the exit log, when the loop polled at all."""
         if not self.polled:
