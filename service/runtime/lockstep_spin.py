@@ -65,6 +65,8 @@ class SpinChooser:
         """The mode for the coming cycles (poll when True)."""
         self.tries = 0
         """Times polling was started."""
+        self.measured = {False: [0.0, 0.0], True: [0.0, 0.0]}
+        """By mode (polling: True), the seconds measured and the CPU stall seconds in them."""
         self._start: tuple[float, float] | None = None  # (arrival, stall seconds) of a window
         self._cycles = 0
         self._backoff = 1  # windows to sleep through before polling is tried again
@@ -83,7 +85,10 @@ class SpinChooser:
             return
         start, self._start, self._cycles = self._start, (arrival, stall), 0
         if start is not None and arrival > start[0]:
-            self._window_done((stall - start[1]) / (arrival - start[0]))
+            elapsed, stalled = arrival - start[0], stall - start[1]
+            self.measured[self.spin][0] += elapsed
+            self.measured[self.spin][1] += stalled
+            self._window_done(stalled / elapsed)
 
     def _window_done(self, pressure: float) -> None:
         if self.spin:
@@ -147,7 +152,14 @@ class LockstepSpin:
         """One line for the exit log, when the loop polled at all."""
         if not self.polled:
             return None
-        trials = f", {self.chooser.tries} tries" if self.mode == "auto" else ""
+        line = f"lockstep: polled between {self.polled} of {self.cycles} cycles ({self.mode}"
+        if self.mode != "auto":
+            return line + ")"
+        pressure = {
+            mode: f"{stalled / seconds:.0%}" if seconds else "n/a"
+            for mode, (seconds, stalled) in self.chooser.measured.items()
+        }
         return (
-            f"lockstep: polled between {self.polled} of {self.cycles} cycles ({self.mode}{trials})"
+            f"{line}, {self.chooser.tries} tries; CPU pressure {pressure[True]} polling, "
+            f"{pressure[False]} sleeping)"
         )

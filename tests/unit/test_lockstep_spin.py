@@ -137,4 +137,8 @@ def test_auto_spins_only_in_its_polling_windows() -> None:
         spin.saw(t)
         polled.append(spin.spin_s > 0.0)
     assert polled[-2:] == [True, False]
-    assert spin.summary() == "lockstep: polled between 6 of 9 cycles (auto, 1 tries)"
+    # pressure: polling 10 ms stalled in 3 ms measured, sleeping none in 1 ms
+    assert spin.summary() == (
+        "lockstep: polled between 6 of 9 cycles (auto, 1 tries; CPU pressure 333% polling, "
+        "0% sleeping)"
+    )
