@@ -107,7 +107,8 @@ class SpinChooser:
 
 class LockstepSpin:
     """Poll, instead of sleeping, for the next feedback of a robot faster than any real one,
-    always (``on``), never (``off``) or when measured to pay (``auto``, `SpinChooser`)."""
+    always (``on``), never (``off``) or while no other task waits for a CPU (``auto``,
+    `SpinChooser`)."""
 
     def __init__(self, mode: SpinMode, chooser: SpinChooser | None = None) -> None:
         self.mode = mode
