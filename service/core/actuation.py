@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -23,7 +24,8 @@ from forceplan.service.core.supervisor import Supervisor
 _IK_OPTIONS = IkOptions(position_tol=1e-7, rotation_tol=1e-6)
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class Reference:
     """What a phase asks for at an outer step.
 
@@ -31,11 +33,11 @@ class Reference:
     force law's correction), R_d: the commanded TCP rotation, velocity: the nominal speed for
     feed-forward (m/s), f_d: the desired force in the task frame (N)."""
 
-    x_0: FloatArray
-    x_d: FloatArray
-    R_d: FloatArray
-    velocity: FloatArray
-    f_d: FloatArray
+    x_0: Final[FloatArray]
+    x_d: Final[FloatArray]
+    R_d: Final[FloatArray]
+    velocity: Final[FloatArray]
+    f_d: Final[FloatArray]
 
 
 class ArmActuator:

@@ -14,7 +14,7 @@ import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Final, Protocol
 
 import numpy as np
 
@@ -44,29 +44,31 @@ class CommandRefused(Exception):  # noqa: N818 (a refusal, not an error)
         self.reason = reason
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class StepRecord:
     """What one step saw and decided, for the recording (SI; forces in the task frame)."""
 
-    t: float
-    state: State
-    outer: bool
-    q: FloatArray
-    q_d: FloatArray
-    x: FloatArray
-    x_0: FloatArray
-    x_d: FloatArray
-    f: FloatArray
-    f_d: FloatArray
-    e_f: FloatArray
-    x_f: FloatArray
-    extra: dict[str, float] = field(default_factory=dict)  # named scalars of a task
+    t: Final[float]
+    state: Final[State]
+    outer: Final[bool]
+    q: Final[FloatArray]
+    q_d: Final[FloatArray]
+    x: Final[FloatArray]
+    x_0: Final[FloatArray]
+    x_d: Final[FloatArray]
+    f: Final[FloatArray]
+    f_d: Final[FloatArray]
+    e_f: Final[FloatArray]
+    x_f: Final[FloatArray]
+    extra: Final[dict[str, float]] = field(default_factory=dict)  # named scalars of a task
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class ArmStep:
-    target: ArmTarget
-    record: StepRecord
+    target: Final[ArmTarget]
+    record: Final[StepRecord]
 
 
 class ArmCycle:

@@ -109,7 +109,8 @@ class IkOptions:
 _DEFAULT_IK: Final = IkOptions()
 
 
-@dataclass(frozen=True)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class IkResult:
     """Outcome of one IK solve.
 
@@ -127,13 +128,13 @@ class IkResult:
         solver: which solver gave ``q``: ``"closed_form"`` (``opw``) or ``"iterative"``.
     """
 
-    ok: bool
-    q: FloatArray
-    position_error: float
-    rotation_error: float
-    iterations: int
-    reason: IkReason
-    solver: IkSolver = "iterative"
+    ok: Final[bool]
+    q: Final[FloatArray]
+    position_error: Final[float]
+    rotation_error: Final[float]
+    iterations: Final[int]
+    reason: Final[IkReason]
+    solver: Final[IkSolver] = "iterative"
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +27,10 @@ class RobotMode(StrEnum):
     UNKNOWN = "unknown"
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: the per-cycle records (this one, ArmTarget,
+# ArmState, Reference, PathSample, IkResult, StepRecord, ArmStep) are built every robot
+# cycle, and a frozen dataclass sets each field by object.__setattr__ (~0.25 us a field).
+@dataclass(slots=True, eq=False)
 class RobotState:
     """One arm's feedback in SI.
 
@@ -41,28 +45,29 @@ class RobotState:
         wrench_problem: why there is no wrench, when its source says (e.g. a frozen stream).
     """
 
-    t: float
-    epoch: int
-    joints: FloatArray
-    wrench: FloatArray | None
-    motors_on: bool = True
-    mode: RobotMode = RobotMode.RUNNING
-    wrench_age: float = 0.0
-    wrench_problem: str | None = None
+    t: Final[float]
+    epoch: Final[int]
+    joints: Final[FloatArray]
+    wrench: Final[FloatArray | None]
+    motors_on: Final[bool] = True
+    mode: Final[RobotMode] = RobotMode.RUNNING
+    wrench_age: Final[float] = 0.0
+    wrench_problem: Final[str | None] = None
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class ArmTarget:
     """The command for one arm this cycle: joints (rad) and the same target as a TCP pose.
 
     A link in joint mode sends `joints`/`joint_speeds`, in pose mode `position`/`quaternion`
     (scalar-first) and `cartesian_speeds` (m/s, rad/s)."""
 
-    joints: FloatArray
-    joint_speeds: FloatArray | None
-    position: FloatArray
-    quaternion: FloatArray
-    cartesian_speeds: FloatArray | None
+    joints: Final[FloatArray]
+    joint_speeds: Final[FloatArray | None]
+    position: Final[FloatArray]
+    quaternion: Final[FloatArray]
+    cartesian_speeds: Final[FloatArray | None]
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,6 +11,7 @@ import logging
 import math
 from collections import Counter
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -21,7 +22,8 @@ from forceplan.service.core.wrench import WrenchProcessor
 log = logging.getLogger("forceplan.sensing")
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class ArmState:
     """One arm this cycle, in SI.
 
@@ -38,18 +40,18 @@ class ArmState:
         motors_on, mode: the robot's own state.
     """
 
-    t: float
-    epoch: int
-    q: FloatArray
-    x: FloatArray
-    R: FloatArray
-    R_world_sensor: FloatArray
-    force: FloatArray
-    force_t: float | None
-    force_problem: str | None
-    motors_on: bool
-    mode: RobotMode
-    raw_wrench: FloatArray | None = None
+    t: Final[float]
+    epoch: Final[int]
+    q: Final[FloatArray]
+    x: Final[FloatArray]
+    R: Final[FloatArray]
+    R_world_sensor: Final[FloatArray]
+    force: Final[FloatArray]
+    force_t: Final[float | None]
+    force_problem: Final[str | None]
+    motors_on: Final[bool]
+    mode: Final[RobotMode]
+    raw_wrench: Final[FloatArray | None] = None
 
     @property
     def normal_force(self) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,10 +75,11 @@ def _circle(
     return center + r * sin * e1 + r * cos * e2, r * w * (cos * e1 - sin * e2)
 
 
-@dataclass(frozen=True)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class PathSample:
-    position: FloatArray
-    velocity: FloatArray
+    position: Final[FloatArray]
+    velocity: Final[FloatArray]
 
 
 class Path:
