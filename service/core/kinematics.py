@@ -421,7 +421,8 @@ class ArmKinematics:
 
     def _frame_pose(self, q: FloatArray, frame_id: int) -> pin.SE3:
         pin.forwardKinematics(self._model, self._data, q)
-        return pin.SE3(pin.updateFramePlacement(self._model, self._data, frame_id))
+        # returned by value (a copy, not a view of data.oMf): the next FK leaves it alone
+        return pin.updateFramePlacement(self._model, self._data, frame_id)
 
     def tool0_pose(self, q: NDArray[np.floating] | list[float]) -> pin.SE3:
         """Pose of the flange frame tool0 in the world frame."""

@@ -141,6 +141,6 @@ def _finite(wrench: FloatArray | None) -> FloatArray | None:
     if wrench is None:
         return None
     raw = np.array(wrench, dtype=float)
-    # One reduction for the check: a sum is finite when every term is (barring an overflow of
-    # terms near 1e308, which is no force reading either).
-    return raw if raw.shape == (6,) and math.isfinite(raw.sum()) else None
+    # One sum for the check: a sum is finite when every term is (barring an overflow of terms
+    # near 1e308, which is no force reading either); of floats, cheaper than numpy's reduction.
+    return raw if raw.shape == (6,) and math.isfinite(sum(raw.tolist())) else None

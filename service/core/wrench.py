@@ -92,9 +92,9 @@ class WrenchProcessor:
         self._tau = 0.0 if math.isinf(cutoff_hz) else 1.0 / (2.0 * math.pi * cutoff_hz)
         self._gravity = _vector(gravity, 3, "gravity")
         self._weight_world = tool.mass * self._gravity
-        self._bias = np.zeros(6)
+        self._bias = [0.0] * 6  # floats: see process_at_pose
         self._tared = False
-        self._y: FloatArray | None = None
+        self._y: list[float] | None = None  # the filter's state
         self._last_t = 0.0
 
     @property
@@ -110,7 +110,7 @@ class WrenchProcessor:
     @property
     def bias(self) -> FloatArray:
         """Sensor bias recorded by :meth:`tare` (a copy; zeros before any tare)."""
-        return self._bias.copy()
+        return np.array(self._bias)
 
     @property
     def is_tared(self) -> bool:
@@ -123,9 +123,12 @@ class WrenchProcessor:
         return self._tool_wrench(R)
 
     def _tool_wrench(self, R: FloatArray) -> FloatArray:
+        return np.array(self._tool_wrench_floats(R))
+
+    def _tool_wrench_floats(self, R: FloatArray) -> list[float]:
         f = R.T @ self._weight_world
         (cx, cy, cz), (fx, fy, fz) = self._com, f.tolist()  # com × f, in floats
-        return np.array((fx, fy, fz, cy * fz - cz * fy, cz * fx - cx * fz, cx * fy - cy * fx))
+        return [fx, fy, fz, cy * fz - cz * fy, cz * fx - cx * fz, cx * fy - cy * fx]
 
     def tare(self, raw: ArrayLike, R_world_sensor: ArrayLike) -> None:
         """Record bias = raw − tool weight at this orientation; restarts the filter.
@@ -134,7 +137,7 @@ class WrenchProcessor:
         """
         w = _vector(raw, 6, "raw wrench")
         R = _rotation(R_world_sensor, "R_world_sensor")
-        self._bias = w - self._tool_wrench(R)
+        self._bias = (w - self._tool_wrench(R)).tolist()
         self._tared = True
         self._y = None
 
@@ -146,7 +149,7 @@ class WrenchProcessor:
         self._tool = tool
         self._com = tuple(tool.com.tolist())
         self._weight_world = tool.mass * self._gravity
-        self._bias = b.copy()
+        self._bias = b.tolist()
         self._tared = True
         self._y = None
 
@@ -170,7 +173,12 @@ class WrenchProcessor:
         neither is checked again. Raises ``ValueError`` when time is not finite or goes back."""
         if not math.isfinite(now):
             raise ValueError(f"now must be finite, got {now!r}")
-        u = raw - self._bias - self._tool_wrench(R_world_sensor)
+        # In floats, element by element as numpy's (raw - bias - tool) and y + alpha (u - y) did
+        # (the same bits): six values are cheaper as floats than as five ufunc calls.
+        r0, r1, r2, r3, r4, r5 = raw.tolist()
+        b0, b1, b2, b3, b4, b5 = self._bias
+        w0, w1, w2, w3, w4, w5 = self._tool_wrench_floats(R_world_sensor)
+        u = [r0 - b0 - w0, r1 - b1 - w1, r2 - b2 - w2, r3 - b3 - w3, r4 - b4 - w4, r5 - b5 - w5]
         if self._y is None:
             self._y = u
         else:
@@ -178,9 +186,9 @@ class WrenchProcessor:
             if dt < 0.0:
                 raise ValueError(f"time went backwards: now={now} < previous {self._last_t}")
             alpha = 1.0 if self._tau == 0.0 else -math.expm1(-dt / self._tau)
-            self._y = self._y + alpha * (u - self._y)
+            self._y = [y + alpha * (x - y) for y, x in zip(self._y, u, strict=True)]
         self._last_t = now
-        return self._y.copy()
+        return np.array(self._y)
 
     def restart_filter(self) -> None:
         """Forget the filter state, keep the bias: the next sample passes unfiltered (a new
@@ -189,7 +197,7 @@ class WrenchProcessor:
 
     def reset(self) -> None:
         """Forget the bias and the filter state (back to as constructed)."""
-        self._bias = np.zeros(6)
+        self._bias = [0.0] * 6
         self._tared = False
         self._y = None
         self._last_t = 0.0
