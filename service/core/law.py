@@ -86,16 +86,25 @@ class ForceLaw:
     ) -> FloatArray:
         """One outer step with force error `error` (N, task frame) over `dt` seconds (the PI
         law needs no `setpoint`)."""
-        e = self.selection * np.asarray(error, dtype=float)
-        integral = self.integral + e * dt
-        correction = self.kp * e + self.ki * integral
+        # In floats, element by element in numpy's order (the same bits): for 3-vectors at
+        # every outer step, cheaper than seven ufunc calls.
+        s0, s1, s2 = self.selection.tolist()
+        r0, r1, r2 = np.asarray(error, dtype=float).tolist()
+        e0, e1, e2 = s0 * r0, s1 * r1, s2 * r2
+        i0, i1, i2 = self.integral.tolist()
+        i0, i1, i2 = i0 + e0 * dt, i1 + e1 * dt, i2 + e2 * dt
+        (p0, p1, p2), (k0, k1, k2) = self.kp.tolist(), self.ki.tolist()
+        correction = np.array((p0 * e0 + k0 * i0, p1 * e1 + k1 * i1, p2 * e2 + k2 * i2))
         clamped = self._clamp(correction)
         self.saturated = clamped is not correction
         if self.saturated:
             # Back-calculate: keep the integral at the value that produces the bound.
+            e = np.array((e0, e1, e2))
             with np.errstate(divide="ignore", invalid="ignore"):
                 integral = np.where(self.ki > 0.0, (clamped - self.kp * e) / self.ki, 0.0)
-        self.integral = self.selection * integral
+            self.integral = self.selection * integral
+        else:
+            self.integral = np.array((s0 * i0, s1 * i1, s2 * i2))
         self.correction = clamped
         return clamped.copy()
 

@@ -503,6 +503,8 @@ class SurfaceTask:
 
     def sample_surface(self, s: ArmState) -> bool:
         """In contact, each robot cycle: a sample for the estimator (False: nothing to solve)."""
+        if self.surface.estimator is None:  # estimation off: no reaction to compute
+            return False
         # The reaction on the tool (cell frame) and the reference's velocity as the sliding
         # (the tool follows it; a difference of measured positions is noisier).
         self.surface.sample(s, -(self.R_task @ s.force), self.actuator.velocity)

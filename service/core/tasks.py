@@ -55,7 +55,7 @@ def _primitive(
             s, ds = _smoothstep(tau / duration)
             return origin + s * _vec(d), (ds / duration) * _vec(d)
         case CircleTrajectory():
-            return _circle(stage, _vec(stage.center), _circle_basis(stage, normal), tau)
+            return _circle(stage, _circle_floats(stage, normal), tau)
         case SinusoidTrajectory(direction=d, amplitude=a, omega=w):
             direction = _vec(d) / np.linalg.norm(d)
             position = origin + a * (1.0 - math.cos(w * tau)) * direction
@@ -63,16 +63,31 @@ def _primitive(
     raise TypeError(f"unknown trajectory primitive {stage!r}")
 
 
+Vec3 = tuple[float, float, float]
+
+
+def _circle_floats(stage: CircleTrajectory, normal: FloatArray) -> tuple[Vec3, Vec3, Vec3]:
+    """The circle's centre and in-plane axes (`_circle_basis`) as floats, for `_circle`."""
+    e1, e2 = _circle_basis(stage, normal)
+    c0, c1, c2 = _vec(stage.center).tolist()
+    a0, a1, a2 = e1.tolist()
+    b0, b1, b2 = e2.tolist()
+    return (c0, c1, c2), (a0, a1, a2), (b0, b1, b2)
+
+
 def _circle(
-    stage: CircleTrajectory,
-    center: FloatArray,
-    basis: tuple[FloatArray, FloatArray],
-    tau: float,
+    stage: CircleTrajectory, floats: tuple[Vec3, Vec3, Vec3], tau: float
 ) -> tuple[FloatArray, FloatArray]:
-    e1, e2 = basis
+    """Position and velocity on the circle. In floats, element by element in the order numpy
+    took centre + r sin e1 + r cos e2 and r w (cos e1 - sin e2) (the same bits): for 3-vectors
+    at every outer step of exp1, cheaper than eight ufunc calls."""
+    (c0, c1, c2), (a0, a1, a2), (b0, b1, b2) = floats
     r, w = stage.radius, 2.0 * math.pi / stage.period
     sin, cos = math.sin(w * tau), math.cos(w * tau)
-    return center + r * sin * e1 + r * cos * e2, r * w * (cos * e1 - sin * e2)
+    rs, rc, rw = r * sin, r * cos, r * w
+    position = (c0 + rs * a0 + rc * b0, c1 + rs * a1 + rc * b1, c2 + rs * a2 + rc * b2)
+    velocity = (rw * (cos * a0 - sin * b0), rw * (cos * a1 - sin * b1), rw * (cos * a2 - sin * b2))
+    return np.array(position), np.array(velocity)
 
 
 # Final fields (read-only for mypy), not frozen: see RobotState.
@@ -89,7 +104,7 @@ class Path:
         self._stages = list(stages)
         self._normal = np.asarray(normal, dtype=float)
         self._origins: list[FloatArray] = []
-        self._circles: dict[int, tuple[FloatArray, tuple[FloatArray, FloatArray]]] = {}
+        self._circles: dict[int, tuple[Vec3, Vec3, Vec3]] = {}
         current = np.asarray(origin, dtype=float)
         for index, stage in enumerate(self._stages):
             self._origins.append(current)
@@ -106,10 +121,8 @@ class Path:
         tau = max(t - stage.start, 0.0)
         if isinstance(stage, CircleTrajectory):  # every cycle of exp1: its axes computed once
             if index not in self._circles:
-                center = _vec(stage.center)
-                self._circles[index] = (center, _circle_basis(stage, self._normal))
-            center, basis = self._circles[index]
-            return PathSample(*_circle(stage, center, basis, tau))
+                self._circles[index] = _circle_floats(stage, self._normal)
+            return PathSample(*_circle(stage, self._circles[index], tau))
         position, velocity = _primitive(stage, self._origins[index], tau, self._normal)
         return PathSample(position, velocity)
 
