@@ -62,6 +62,7 @@ class ArmActuator:
         self.velocity = np.zeros(3)
         self._qd_ff: FloatArray | None = None
         self._ik_failures = 0
+        self._quaternion: tuple[list[list[float]], FloatArray] | None = None  # R_d's, for it
 
     def hold(self, state: ArmState) -> None:
         """Command the robot's measured pose, with no feed-forward."""
@@ -114,6 +115,13 @@ class ArmActuator:
             joints=self.q_d.copy(),
             joint_speeds=self._qd_ff,
             position=self.x_d.copy(),
-            quaternion=quaternion_wxyz(self.R_d),
+            quaternion=self._quaternion_wxyz(),
             cartesian_speeds=np.array((*self.velocity.tolist(), 0.0, 0.0, 0.0)),
         )
+
+    def _quaternion_wxyz(self) -> FloatArray:
+        """R_d's quaternion, converted again only when R_d changes (a task holds it)."""
+        rows = self.R_d.tolist()
+        if self._quaternion is None or rows != self._quaternion[0]:
+            self._quaternion = (rows, quaternion_wxyz(self.R_d))
+        return self._quaternion[1].copy()
