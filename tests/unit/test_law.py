@@ -77,3 +77,20 @@ def test_retune_out_of_saturation_starts_unsaturated() -> None:
     assert law.saturated is False
     assert law.correction == pytest.approx([0.0, 0.0, 1e-3])
     assert law.integral[2] == pytest.approx(1e-3 / 1e-4)
+
+
+def test_the_float_update_is_numpys_arithmetic_to_the_bit() -> None:
+    """update runs in floats for speed; it must give exactly numpy's e = s e_F,
+    ∫ += e dt, x_f = k_p e + k_i ∫ (lockstep runs replay), below the bound."""
+    rng = np.random.default_rng(5)
+    law = _law(bound=1e3)
+    integral = np.zeros(3)
+    for _ in range(50):
+        error, dt = rng.normal(0.0, 5.0, 3), float(rng.uniform(1e-3, 0.05))
+        e = SELECTION * error
+        unselected = integral + e * dt
+        expected = law.kp * e + law.ki * unselected
+        integral = SELECTION * unselected
+        got = law.update(error, dt)
+        assert got.tobytes() == expected.tobytes()
+        assert law.integral.tobytes() == integral.tobytes()

@@ -10,10 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from forceplan.service.config import ConfigError, load_experiment, parse_experiment
+from forceplan.service.config import (
+    CircleTrajectory,
+    ConfigError,
+    load_experiment,
+    parse_experiment,
+)
 from forceplan.service.core.law import ForceLaw
 from forceplan.service.core.supervisor import State, Supervisor
-from forceplan.service.core.tasks import ForceSchedule
+from forceplan.service.core.tasks import ForceSchedule, _circle_basis
 from forceplan.service.core.tasks import Path as TaskPath
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "exp1_rigid_circle.toml"
@@ -144,6 +149,23 @@ def test_circle_matches_the_paper_parametrisation() -> None:
         h = 1e-6
         numeric = (path(t + h).position - path(t - h).position) / (2 * h)
         assert path(t).velocity == pytest.approx(numeric, abs=1e-8)
+
+
+def test_the_float_circle_is_numpys_arithmetic_to_the_bit() -> None:
+    """The circle is evaluated in floats for speed; it must give exactly numpy's
+    c + r sin e1 + r cos e2 and r w (cos e1 - sin e2) (lockstep runs replay)."""
+    config = load_experiment(CONFIG)
+    stage = config.surface_task.trajectory[0]
+    assert isinstance(stage, CircleTrajectory)
+    path = TaskPath([stage], np.zeros(3), NORMAL)
+    e1, e2 = _circle_basis(stage, NORMAL)
+    c, r, w = np.asarray(stage.center, dtype=float), stage.radius, 2 * math.pi / stage.period
+    for t in np.linspace(0.0, 61.0, 97).tolist():
+        tau = max(t - stage.start, 0.0)
+        sin, cos = math.sin(w * tau), math.cos(w * tau)
+        got = path(t)
+        assert got.position.tobytes() == (c + r * sin * e1 + r * cos * e2).tobytes()
+        assert got.velocity.tobytes() == (r * w * (cos * e1 - sin * e2)).tobytes()
 
 
 def test_force_profiles_and_stages() -> None:

@@ -195,3 +195,20 @@ def test_to_frame_round_trip_and_power_invariance() -> None:
     assert float(w[:3] @ v_s + w[3:] @ om_s) == pytest.approx(
         float(wt[:3] @ v_t + wt[3:] @ om_t), rel=1e-12
     )
+
+
+def test_the_float_filter_is_numpys_arithmetic_to_the_bit() -> None:
+    """process_at_pose runs in floats for speed; it must give exactly numpy's
+    raw - bias - tool and y + alpha (u - y), element by element (lockstep runs replay)."""
+    rng = np.random.default_rng(3)
+    wp = WrenchProcessor(TOOL, cutoff_hz=30.0)
+    wp.tare(sensor_reading(ORIENTATIONS[1]), ORIENTATIONS[1])
+    y: NDArray[np.float64] | None = None
+    for k in range(50):
+        R = ORIENTATIONS[k % len(ORIENTATIONS)]
+        raw = sensor_reading(R) + rng.normal(0.0, 3.0, 6)
+        u = raw - wp.bias - wp.tool_wrench(R)
+        alpha = -math.expm1(-(0.004 * k - 0.004 * (k - 1)) / wp.time_constant)
+        y = u if y is None else y + alpha * (u - y)
+        got = wp.process_at_pose(raw, R, 0.004 * k)
+        assert got.tobytes() == y.tobytes()
