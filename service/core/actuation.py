@@ -62,7 +62,8 @@ class ArmActuator:
         self.velocity = np.zeros(3)
         self._qd_ff: FloatArray | None = None
         self._ik_failures = 0
-        self._quaternion: tuple[list[list[float]], FloatArray] | None = None  # R_d's, for it
+        # (R_d's rows, its quaternion): the quaternion of the last R_d sent
+        self._quaternion: tuple[list[list[float]], FloatArray] | None = None
 
     def hold(self, state: ArmState) -> None:
         """Command the robot's measured pose, with no feed-forward."""
@@ -120,7 +121,7 @@ class ArmActuator:
         )
 
     def _quaternion_wxyz(self) -> FloatArray:
-        """R_d's quaternion, converted again only when R_d changes (a task holds it)."""
+        """R_d's quaternion, converted again only when R_d changes (a task holds R_d)."""
         rows = self.R_d.tolist()
         if self._quaternion is None or rows != self._quaternion[0]:
             self._quaternion = (rows, quaternion_wxyz(self.R_d))
