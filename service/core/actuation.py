@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -23,7 +24,8 @@ from forceplan.service.core.supervisor import Supervisor
 _IK_OPTIONS = IkOptions(position_tol=1e-7, rotation_tol=1e-6)
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class Reference:
     """What a phase asks for at an outer step.
 
@@ -31,11 +33,11 @@ class Reference:
     force law's correction), R_d: the commanded TCP rotation, velocity: the nominal speed for
     feed-forward (m/s), f_d: the desired force in the task frame (N)."""
 
-    x_0: FloatArray
-    x_d: FloatArray
-    R_d: FloatArray
-    velocity: FloatArray
-    f_d: FloatArray
+    x_0: Final[FloatArray]
+    x_d: Final[FloatArray]
+    R_d: Final[FloatArray]
+    velocity: Final[FloatArray]
+    f_d: Final[FloatArray]
 
 
 class ArmActuator:
@@ -60,6 +62,8 @@ class ArmActuator:
         self.velocity = np.zeros(3)
         self._qd_ff: FloatArray | None = None
         self._ik_failures = 0
+        # (R_d's rows, its quaternion): the quaternion of the last R_d sent
+        self._quaternion: tuple[list[list[float]], FloatArray] | None = None
 
     def hold(self, state: ArmState) -> None:
         """Command the robot's measured pose, with no feed-forward."""
@@ -112,6 +116,13 @@ class ArmActuator:
             joints=self.q_d.copy(),
             joint_speeds=self._qd_ff,
             position=self.x_d.copy(),
-            quaternion=quaternion_wxyz(self.R_d),
+            quaternion=self._quaternion_wxyz(),
             cartesian_speeds=np.array((*self.velocity.tolist(), 0.0, 0.0, 0.0)),
         )
+
+    def _quaternion_wxyz(self) -> FloatArray:
+        """R_d's quaternion, converted again only when R_d changes (a task holds R_d)."""
+        rows = self.R_d.tolist()
+        if self._quaternion is None or rows != self._quaternion[0]:
+            self._quaternion = (rows, quaternion_wxyz(self.R_d))
+        return self._quaternion[1].copy()

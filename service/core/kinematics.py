@@ -109,7 +109,8 @@ class IkOptions:
 _DEFAULT_IK: Final = IkOptions()
 
 
-@dataclass(frozen=True)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class IkResult:
     """Outcome of one IK solve.
 
@@ -127,13 +128,13 @@ class IkResult:
         solver: which solver gave ``q``: ``"closed_form"`` (``opw``) or ``"iterative"``.
     """
 
-    ok: bool
-    q: FloatArray
-    position_error: float
-    rotation_error: float
-    iterations: int
-    reason: IkReason
-    solver: IkSolver = "iterative"
+    ok: Final[bool]
+    q: Final[FloatArray]
+    position_error: Final[float]
+    rotation_error: Final[float]
+    iterations: Final[int]
+    reason: Final[IkReason]
+    solver: Final[IkSolver] = "iterative"
 
 
 @dataclass(frozen=True)
@@ -420,7 +421,8 @@ class ArmKinematics:
 
     def _frame_pose(self, q: FloatArray, frame_id: int) -> pin.SE3:
         pin.forwardKinematics(self._model, self._data, q)
-        return pin.SE3(pin.updateFramePlacement(self._model, self._data, frame_id))
+        # returned by value (a copy, not a view of data.oMf): the next FK leaves it alone
+        return pin.updateFramePlacement(self._model, self._data, frame_id)
 
     def tool0_pose(self, q: NDArray[np.floating] | list[float]) -> pin.SE3:
         """Pose of the flange frame tool0 in the world frame."""

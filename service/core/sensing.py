@@ -11,6 +11,7 @@ import logging
 import math
 from collections import Counter
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -21,7 +22,8 @@ from forceplan.service.core.wrench import WrenchProcessor
 log = logging.getLogger("forceplan.sensing")
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Final fields (read-only for mypy), not frozen: see RobotState.
+@dataclass(slots=True, eq=False)
 class ArmState:
     """One arm this cycle, in SI.
 
@@ -38,18 +40,18 @@ class ArmState:
         motors_on, mode: the robot's own state.
     """
 
-    t: float
-    epoch: int
-    q: FloatArray
-    x: FloatArray
-    R: FloatArray
-    R_world_sensor: FloatArray
-    force: FloatArray
-    force_t: float | None
-    force_problem: str | None
-    motors_on: bool
-    mode: RobotMode
-    raw_wrench: FloatArray | None = None
+    t: Final[float]
+    epoch: Final[int]
+    q: Final[FloatArray]
+    x: Final[FloatArray]
+    R: Final[FloatArray]
+    R_world_sensor: Final[FloatArray]
+    force: Final[FloatArray]
+    force_t: Final[float | None]
+    force_problem: Final[str | None]
+    motors_on: Final[bool]
+    mode: Final[RobotMode]
+    raw_wrench: Final[FloatArray | None] = None
 
     @property
     def normal_force(self) -> float:
@@ -139,6 +141,6 @@ def _finite(wrench: FloatArray | None) -> FloatArray | None:
     if wrench is None:
         return None
     raw = np.array(wrench, dtype=float)
-    # One reduction for the check: a sum is finite when every term is (barring an overflow of
-    # terms near 1e308, which is no force reading either).
-    return raw if raw.shape == (6,) and math.isfinite(raw.sum()) else None
+    # One sum for the check: a sum is finite when every term is (barring an overflow of terms
+    # near 1e308, which is no force reading either); of floats, cheaper than numpy's reduction.
+    return raw if raw.shape == (6,) and math.isfinite(sum(raw.tolist())) else None
