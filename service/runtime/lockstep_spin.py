@@ -31,8 +31,8 @@ SpinMode = Literal["off", "on", "auto"]
 FAST_PEER_GAP_S: Final = 0.002
 WINDOW_CYCLES: Final = 200  # robot cycles per measured window (a fraction of a second)
 # Polling starts when, sleeping, other tasks waited for a CPU less than LOW of the time; it
-# stops when, polling, they waited more than HIGH. Quiet, polling measured ~2-5 % (the recorder
-# waking); beside a test run that takes a core, near 100 %.
+# stops when, polling, they waited more than HIGH. Measured (exp1 demo, two shared cores): 5-7 %
+# polling and 3-5 % sleeping on a quiet machine (the recorder waking).
 LOW_PRESSURE: Final = 0.10
 HIGH_PRESSURE: Final = 0.25
 MAX_BACKOFF_WINDOWS: Final = 64  # after repeated failed tries, try again at most this rarely
