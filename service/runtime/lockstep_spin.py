@@ -117,6 +117,8 @@ class LockstepSpin:
         self.spin_s = 0.0
         """How long the next wait polls: up to two of the last gaps, at most 2 ms."""
         self.cycles = 0
+        self.fast = 0
+        """Cycles (of `cycles`) at a lockstep sim's pace."""
         self.polled = 0
         """Cycles (of `cycles`) whose wait for the next feedback polled."""
 
@@ -130,6 +132,7 @@ class LockstepSpin:
         wanted = self.mode == "on" or (self.mode == "auto" and self.chooser.spin)
         self.spin_s = min(2.0 * gap, FAST_PEER_GAP_S) if fast and wanted else 0.0
         self.cycles += 1
+        self.fast += fast
         self.polled += self.spin_s > 0.0
 
     async def until_arrival(self, newest: Callable[[], float | None]) -> bool:
@@ -150,8 +153,8 @@ class LockstepSpin:
             log.info("%s", line)
 
     def summary(self) -> str | None:
-        """One line for the exit log, when the loop polled at all."""
-        if not self.polled:
+        """One line for the exit log: after a lockstep run (auto), or when the loop polled."""
+        if not self.polled and (self.mode != "auto" or not self.fast):
             return None
         line = f"lockstep: polled between {self.polled} of {self.cycles} cycles ({self.mode}"
         if self.mode != "auto":

@@ -103,6 +103,14 @@ def test_auto_stays_asleep_on_a_busy_machine_and_never_polls_without_psi() -> No
     busy = Machine(pressure=0.9, idle_pressure=0.3)
     busy.run(500)
     assert not any(busy.modes)
+    spin = LockstepSpin("auto", busy.chooser)
+    spin.saw(1.0)
+    assert spin.summary() is None  # not a lockstep run: nothing to say
+    spin.saw(1.0005)
+    assert spin.summary() == (
+        "lockstep: polled between 0 of 2 cycles (auto, 0 tries; CPU pressure n/a polling, "
+        "30% sleeping)"
+    )
     blind = SpinChooser(lambda: None, window=10)
     for i in range(100):
         blind.saw(1.0 + i * 0.001)
