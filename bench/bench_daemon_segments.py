@@ -174,7 +174,8 @@ def main() -> None:
         latency = figures["reply_latency_us"]
         print(
             f"{arm}: sim's reply latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us,"
-            f" p99.9 {latency['p999']:.1f} us; {figures['missed_replies']} of"
+            f" p99.9 {latency['p999']:.1f} us; {figures['missed_replies']}"
+            f" ({figures['missed_after_short_gap']} after a short gap) of"
             f" {figures['cycles']} cycles missed"
         )
 

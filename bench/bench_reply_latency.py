@@ -7,7 +7,10 @@ daemon running exp1, in one run; both, and their ratio.
 
 The sim (`forceplan sim ... --stats FILE`, its own process) measures, per cycle, the time from
 sending its feedback to the arrival of the first reply (kernel receive timestamps), and the
-cycles with no reply before the next send: what any sensor-side program costs the robot.
+cycles with no reply before the next send: what any sensor-side program costs the robot. Of
+those, "after a short gap" are the ones whose next feedback the sim sent within half a cycle
+(the sim was late and caught up): the echo answers both of two such feedbacks, the daemon only
+the newer (EGM's rule), so these misses are the sim's lateness more than the sensor's.
 Run 1: a minimal EGM sensor loop in this process (blocking receive, raw protobuf, echoes the
 feedback joints). Run 2: `forceplan run CONFIG --rate R` (recording on). `--duration` is
 simulated seconds, which in real time are wall seconds; the default is the 10-minute soak of
@@ -205,7 +208,8 @@ def _print(name: str, arm: dict[str, Any]) -> None:
     figures = "  ".join(f"{label} {_us(lat[key])}" for label, key in ROWS)
     print(
         f"{name:8s} cycles {arm['cycles']:7d}  replies {arm['replies']:7d}  "
-        f"missed {arm['missed_replies']:5d}   reply latency {figures}"
+        f"missed {arm['missed_replies']:5d} ({arm.get('missed_after_short_gap', 0):4d} after a "
+        f"short gap)   reply latency {figures}"
     )
 
 

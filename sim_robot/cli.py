@@ -112,7 +112,8 @@ def _serve(
 
     cfg = cell.cfg
     stopper = Stopper()
-    replies = ReplyStats([a.name for a in cfg.cell.arms])
+    # In lockstep every gap is short (the sim goes on when the reply is in): no late sends.
+    replies = ReplyStats([a.name for a in cfg.cell.arms], 0.0 if args.lockstep else cell.cycle_s)
     try:
         mode = "lockstep" if args.lockstep else "real time"
         seed = cfg.sim.seed if args.seed is None else args.seed

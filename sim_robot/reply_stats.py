@@ -82,15 +82,18 @@ class _Arm:
     answered: bool = True  # the newest feedback got its reply
     prev_sent: float = math.nan  # the one before: still open for replies sent before `sent`
     prev_answered: bool = True
+    prev_short: bool = False  # the next feedback followed it within half a cycle
+    missed_short: int = 0
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
 
 
 class ReplyStats:
     """Per-arm reply bookkeeping, driven with monotonic times (s) by the sim's runner."""
 
-    def __init__(self, arms: list[str]) -> None:
+    def __init__(self, arms: list[str], cycle_s: float = 0.0) -> None:
         self.names = list(arms)
         self._arms = [_Arm() for _ in arms]
+        self._short_s = cycle_s / 2.0
 
     def sent(self, arm: int, now: float) -> None:
         """Arm ``arm``'s feedback left at ``now``. The one before it is settled: answered, or
@@ -98,7 +101,9 @@ class ReplyStats:
         a = self._arms[arm]
         if not a.prev_answered:
             a.missed += 1
-        a.prev_sent, a.prev_answered = a.sent, a.answered
+            a.missed_short += a.prev_short
+        short = now - a.sent < self._short_s  # False for the first (NaN)
+        a.prev_sent, a.prev_answered, a.prev_short = a.sent, a.answered, short
         a.sent, a.answered = now, False
         a.cycles += 1
 
@@ -117,12 +122,18 @@ class ReplyStats:
             a.latency.add(at - a.prev_sent)
 
     def summary(self) -> dict[str, Any]:
-        """``{"arms": {name: {"cycles", "replies", "missed_replies", "reply_latency_us":
-        {"p50", "p99", "p999", "max"}}}}``. ``cycles`` counts the feedbacks whose fate is
-        known: a last one still unanswered when the run ended is not counted."""
+        """``{"arms": {name: {"cycles", "replies", "missed_replies", "missed_after_short_gap",
+        "reply_latency_us": {"p50", "p99", "p999", "max"}}}}``. ``cycles`` counts the
+        feedbacks whose fate is known: a last one still unanswered when the run ended is not
+        counted. ``missed_after_short_gap``: of the missed, those whose next feedback the sim
+        sent within half a cycle (it was late itself, and caught up): a sensor that answers
+        only the newest feedback, as EGM's rule has it, cannot answer the first of two that
+        arrive together."""
         out: dict[str, Any] = {}
         for name, a in zip(self.names, self._arms, strict=True):
-            missed = a.missed + (0 if a.prev_answered else 1)
+            unsettled = not a.prev_answered
+            missed = a.missed + unsettled
+            missed_short = a.missed_short + (unsettled and a.prev_short)
             cycles = a.cycles - (0 if a.answered else 1)
             h = a.latency
 
@@ -133,6 +144,7 @@ class ReplyStats:
                 "cycles": cycles,
                 "replies": a.replies,
                 "missed_replies": missed,
+                "missed_after_short_gap": missed_short,
                 "reply_latency_us": {
                     "p50": us(h.percentile(50.0)),
                     "p99": us(h.percentile(99.0)),

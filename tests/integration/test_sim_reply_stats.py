@@ -20,7 +20,7 @@ from tests.harness import EgmProbe, spawn_sim
 
 pytestmark = pytest.mark.integration
 
-KEYS = {"cycles", "replies", "missed_replies", "reply_latency_us"}
+KEYS = {"cycles", "replies", "missed_replies", "missed_after_short_gap", "reply_latency_us"}
 
 
 def _read(path: Path) -> dict[str, Any]:
@@ -30,6 +30,7 @@ def _read(path: Path) -> dict[str, Any]:
     assert set(arm) == KEYS
     assert set(arm["reply_latency_us"]) == {"p50", "p99", "p999", "max"}
     assert arm["cycles"] == arm["replies"] + arm["missed_replies"]
+    assert 0 <= arm["missed_after_short_gap"] <= arm["missed_replies"]
     return dict(arm)
 
 
@@ -85,5 +86,5 @@ def test_lockstep_every_cycle_answered(tmp_path: Path) -> None:
                 proc.communicate()
     assert proc.returncode == 0, err
     arm = _read(stats)
-    assert arm["missed_replies"] == 0
+    assert arm["missed_replies"] == 0 and arm["missed_after_short_gap"] == 0
     assert 99 <= arm["replies"] <= 100

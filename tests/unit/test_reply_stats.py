@@ -50,6 +50,24 @@ def test_late_reply_is_a_miss_and_answers_the_next_cycle() -> None:
     assert arm["reply_latency_us"]["p50"] == pytest.approx(1000.0)
 
 
+def test_misses_after_the_sim_caught_up_are_counted_apart() -> None:
+    """A late sim sends two feedbacks 0.3 ms apart: a reply to the second only (newest wins)
+    misses the first, and that miss is the sim's lateness, not the sensor's."""
+    stats = ReplyStats(["rob1"], CYCLE)
+    stats.sent(0, 0.000)
+    stats.arrived(0, 0.0005)
+    stats.sent(0, 0.0070)  # 3 ms late
+    stats.sent(0, 0.0073)  # caught up: the next one 0.3 ms later
+    stats.arrived(0, 0.0078)  # one reply, after the second
+    stats.sent(0, 0.0120)
+    stats.sent(0, 0.0160)  # nothing came for 0.0120: a plain miss
+    stats.sent(0, 0.0161)  # 0.0160 got nothing in its short window; 0.0161: fate unknown
+    arm = stats.summary()["arms"]["rob1"]
+    assert arm["missed_replies"] == 3  # 0.0070 (short), 0.0120 (not short), 0.0160 (short)
+    assert arm["missed_after_short_gap"] == 2
+    assert ReplyStats(["rob1"]).summary()["arms"]["rob1"]["missed_after_short_gap"] == 0
+
+
 def test_arms_are_independent_and_empty_arms_have_no_latency() -> None:
     stats = ReplyStats(["rob1", "rob2"])
     for k in range(5):
