@@ -64,8 +64,8 @@ class RealtimeOptions:
     - ``FORCEPLAN_RT_SWITCH_INTERVAL_US``: the GIL switch interval (default 1000 µs);
     - ``FORCEPLAN_RT_BUSY_POLL``: ``1`` to keep the loop polling instead of sleeping;
     - ``FORCEPLAN_RT_LOCKSTEP_SPIN``: between the cycles of a robot faster than any real
-      one (a lockstep sim), ``auto`` (the default) polls when measured to pay, ``1`` always,
-      ``0`` never (see ``lockstep_spin.LockstepSpin``).
+      one (a lockstep sim), ``auto`` (the default) polls while no other task waits for a
+      CPU, ``1`` always, ``0`` never (see ``lockstep_spin.LockstepSpin``).
     """
 
     fifo_priority: int | None = None
@@ -106,13 +106,17 @@ def _int(env: Mapping[str, str], name: str) -> int | None:
         raise ValueError(f"{name} must be an integer, got {text!r}") from None
 
 
+_YES: Final = ("1", "true", "yes", "on")
+_NO: Final = ("0", "false", "no", "off")
+
+
 def _flag(env: Mapping[str, str], name: str, default: bool) -> bool:
     text = env.get(name, "").strip().lower()
     if not text:
         return default
-    if text in ("1", "true", "yes", "on"):
+    if text in _YES:
         return True
-    if text in ("0", "false", "no", "off"):
+    if text in _NO:
         return False
     raise ValueError(f"{name} must be 0 or 1, got {text!r}")
 
@@ -121,9 +125,9 @@ def _spin_mode(text: str) -> SpinMode:
     text = text.strip().lower()
     if text in ("", "auto"):
         return "auto"
-    if text in ("1", "true", "yes", "on"):
+    if text in _YES:
         return "on"
-    if text in ("0", "false", "no", "off"):
+    if text in _NO:
         return "off"
     raise ValueError(f"FORCEPLAN_RT_LOCKSTEP_SPIN must be auto, 0 or 1, got {text!r}")
 
