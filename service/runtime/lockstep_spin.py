@@ -58,9 +58,9 @@ class SpinChooser:
         window: int = WINDOW_CYCLES,
     ) -> None:
         self.window = window
-        self._stall_seconds = stall_seconds
-        self.available = stall_seconds() is not None
-        """False where the kernel does not say (never polls then)."""
+        self._stall_seconds = stall_seconds  # read at each window's end, never at construction
+        self.available = True
+        """False once the kernel did not say (it never polls then)."""
         self.spin = False
         """The mode for the coming cycles (poll when True)."""
         self.tries = 0

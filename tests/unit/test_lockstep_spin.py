@@ -111,10 +111,13 @@ def test_auto_stays_asleep_on_a_busy_machine_and_never_polls_without_psi() -> No
         "lockstep: polled between 0 of 2 cycles (auto, 0 tries; CPU pressure n/a polling, "
         "30% sleeping)"
     )
-    blind = SpinChooser(lambda: None, window=10)
+    reads: list[float] = []
+    blind = SpinChooser(lambda: reads.append(1.0), window=10)  # a kernel without PSI
+    assert not reads  # nothing read before the loop's first cycle (nor for "off" and "on")
     for i in range(100):
         blind.saw(1.0 + i * 0.001)
     assert not blind.available and not blind.spin
+    assert len(reads) == 1  # asked once, then never again
 
 
 def test_cpu_stall_seconds_reads_linux_psi(tmp_path: Path) -> None:
