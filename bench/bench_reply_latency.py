@@ -208,7 +208,7 @@ def _print(name: str, arm: dict[str, Any]) -> None:
     figures = "  ".join(f"{label} {_us(lat[key])}" for label, key in ROWS)
     print(
         f"{name:8s} cycles {arm['cycles']:7d}  replies {arm['replies']:7d}  "
-        f"missed {arm['missed_replies']:5d} ({arm.get('missed_after_short_gap', 0):4d} after a "
+        f"missed {arm['missed_replies']:5d} ({arm['missed_after_short_gap']:4d} after a "
         f"short gap)   reply latency {figures}"
     )
 
