@@ -16,7 +16,7 @@ from forceplan.adapters.zenoh import keys
 from forceplan.adapters.zenoh.config import SessionSettings, open_session
 from forceplan.adapters.zenoh.schemas import decode_reply
 from forceplan.service.remote.client import ControlClient, StateWatcher
-from tests.integration.zenoh_procs import ROOT, free_port, last_json, spawn, stop
+from tests.integration.zenoh_procs import ROOT, answering, free_port, last_json, spawn, stop
 
 pytestmark = pytest.mark.integration
 
@@ -46,7 +46,7 @@ def test_commands_round_trip_and_refusals(router: str) -> None:
     service = _service(router, "--rate", "0")
     try:
         with open_session(SessionSettings(connect=[router])) as session:
-            client = ControlClient(session, "cell1")
+            client = answering(ControlClient(session, "cell1"))
             assert client.status()["status"]["state"] == "idle"
             assert client.call("start") == {"ok": True, "v": 1}
             again = client.call("start")

@@ -23,6 +23,7 @@ from forceplan.service.remote.client import ControlClient, StateWatcher
 from forceplan.service.runtime.links import LinkSettings, make_link
 from tests.integration.zenoh_procs import (
     PASSWORDS,
+    answering,
     free_port,
     last_json,
     make_pki,
@@ -37,7 +38,7 @@ COMMANDS = ("start", "stop", "pause", "resume", "tare")
 
 
 def _try_to_command(session: zenoh.Session) -> list[dict[str, object]]:
-    client = ControlClient(session, "cell1")
+    client = answering(ControlClient(session, "cell1"))  # observers may ask for status
     replies = [client.call(name, timeout=1.0) for name in COMMANDS]
     replies.append(client.call("set_force", {"newtons": 3.0}, timeout=1.0))
     replies.append(client.call("load_task", {"toml": "x = 1"}, timeout=1.0))
@@ -93,7 +94,7 @@ def test_usrpwd_observer_watches_but_cannot_command(secured: str) -> None:
             # observers may ask for status (read-only)
             assert ControlClient(observer, "cell1").status()["ok"] is True
         with open_session(_login(secured, "operator")) as operator:
-            client = ControlClient(operator, "cell1")
+            client = answering(ControlClient(operator, "cell1"))
             assert client.status()["status"]["calls"] == []  # nothing the observer tried
             assert client.call("start")["ok"] is True
             assert _watch_some(operator) >= 10
@@ -108,12 +109,12 @@ def test_loading_a_task_and_starting_it_are_separate_rights(secured: str) -> Non
     )
     try:
         with open_session(_login(secured, "planner")) as planner:
-            client = ControlClient(planner, "cell1")
+            client = answering(ControlClient(planner, "cell1"))
             assert client.call("load_task", {"toml": "[task]"}, timeout=2.0)["ok"] is True
             for name in ("start", "stop", "tare"):
                 assert client.call(name, timeout=1.0)["code"] == "no_reply", name
         with open_session(_login(secured, "operator")) as operator:
-            client = ControlClient(operator, "cell1")
+            client = answering(ControlClient(operator, "cell1"))
             refused = client.call("load_task", {"toml": "[task]"}, timeout=1.0)
             assert refused["code"] == "no_reply"
             assert client.call("start", timeout=2.0)["ok"] is True
@@ -182,7 +183,7 @@ def test_mutual_tls_roles_by_certificate_name(tmp_path: Path) -> None:
             with open_session(
                 SessionSettings(connect=[endpoint], config_path=identity("operator"))
             ) as s:
-                assert ControlClient(s, "cell1").set_force(4.0)["ok"] is True
+                assert answering(ControlClient(s, "cell1")).set_force(4.0)["ok"] is True
         finally:
             out = stop(daemon)
         assert last_json(out)["calls"] == [["set_force", 4.0]]

@@ -6,15 +6,18 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from forceplan.service.remote.client import ControlClient
 from tests.harness import free_port, spawn_module, stop
 
 __all__ = [
     "DEPLOY_ROUTER",
     "PASSWORDS",
     "ROOT",
+    "answering",
     "free_port",
     "last_json",
     "make_pki",
@@ -36,6 +39,17 @@ PASSWORDS = {
 
 
 spawn = spawn_module  # the name these tests have always used
+
+
+def answering(client: ControlClient, timeout: float = 15.0) -> ControlClient:
+    """Wait until the daemon answers this session's status call. A new session's first query
+    can reach the router before the daemon's queryable is routed to it, and then gets no reply:
+    a refusal seen that early would prove nothing, and a right would look missing."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if client.status(timeout=1.0)["ok"] is True:
+            return client
+    raise AssertionError(f"no status reply from the daemon within {timeout:g} s")
 
 
 def last_json(out: str) -> dict[str, object]:
