@@ -110,14 +110,16 @@ def test_loading_a_task_and_starting_it_are_separate_rights(secured: str) -> Non
     try:
         with open_session(_login(secured, "planner")) as planner:
             client = answering(ControlClient(planner, "cell1"))
-            assert client.call("load_task", {"toml": "[task]"}, timeout=2.0)["ok"] is True
+            loaded = client.call("load_task", {"toml": "[task]"}, timeout=2.0)
+            assert loaded["ok"] is True, loaded
             for name in ("start", "stop", "tare"):
                 assert client.call(name, timeout=1.0)["code"] == "no_reply", name
         with open_session(_login(secured, "operator")) as operator:
             client = answering(ControlClient(operator, "cell1"))
             refused = client.call("load_task", {"toml": "[task]"}, timeout=1.0)
             assert refused["code"] == "no_reply"
-            assert client.call("start", timeout=2.0)["ok"] is True
+            started = client.call("start", timeout=2.0)
+            assert started["ok"] is True, started
     finally:
         out = stop(daemon)
     assert last_json(out)["calls"] == [["load_task", 6], ["start_task", None]]
