@@ -24,6 +24,7 @@ import os
 import socket
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import Any, Generic, Self, TypeVar, Unpack
 
 from forceplan.adapters.aio import AsyncClosing
@@ -171,11 +172,17 @@ class _Endpoint(AsyncClosing, Generic[_Session]):
         """Values that a newer one replaced before anybody took them (newest wins)."""
         return self._superseded
 
+    def _take_newer(self) -> bool:
+        """Mark the newest value returned, if it is newer than the last one; no wait."""
+        if self._count == self._returned:
+            return False
+        self._superseded += self._count - self._returned - 1
+        self._returned = self._count
+        return True
+
     async def _wait_newer(self, timeout: float | None) -> bool:
         """Wait for a value newer than the last one returned; False on timeout."""
-        if self._count != self._returned:  # already here: no timer, no wait
-            self._superseded += self._count - self._returned - 1
-            self._returned = self._count
+        if self._take_newer():  # already here: no timer, no wait
             return True
         if self._closed:
             raise EgmClosedError("endpoint closed")
@@ -190,13 +197,11 @@ class _Endpoint(AsyncClosing, Generic[_Session]):
             self._waiters.remove(waiter)
         # A loop that was stalled (a loaded machine) runs the datagram's callback and the
         # timer in the same pass, and the timer may win: what arrived, arrived.
-        if self._count == self._returned:
-            if self._closed:
-                raise EgmClosedError("endpoint closed")
-            return False
-        self._superseded += self._count - self._returned - 1
-        self._returned = self._count
-        return True
+        if self._take_newer():
+            return True
+        if self._closed:
+            raise EgmClosedError("endpoint closed")
+        return False
 
     def _sendto(self, data: bytes, addr: Address) -> bool:
         if self._closed or self._transport is None:
@@ -245,6 +250,9 @@ class EgmSensorEndpoint(_Endpoint[SensorSession]):
         """Session events other than feedback (SessionStarted, SessionLost, SequenceGap,
         Dropped for foreign addresses), oldest first, for the owner to drain."""
         self.events_overflowed = 0
+        self.on_feedback: Callable[[], None] | None = None
+        """Called on the loop's thread right after a datagram brought accepted feedback (its
+        events queued first): an owner can answer from there, with no task to wake."""
 
     @classmethod
     async def open(
@@ -270,8 +278,11 @@ class EgmSensorEndpoint(_Endpoint[SensorSession]):
 
     def _datagram(self, data: bytes, addr: Address) -> None:
         self.received += 1
+        count = self._count
         self._handle(self.session.receive_datagram(data, addr, self._loop.time()))
         self._arm_timer()
+        if self._count != count and self.on_feedback is not None:
+            self.on_feedback()
 
     def _handle(self, events: list[EgmEvent]) -> None:
         for ev in events:
@@ -305,6 +316,14 @@ class EgmSensorEndpoint(_Endpoint[SensorSession]):
         self._timer = None
         self._handle(self.session.handle_timer(self._loop.time()))
         self._arm_timer()
+
+    def take_feedback(self) -> RobotFeedback | None:
+        """Newest feedback newer than the one last returned, or None: no wait (what arrived
+        in between is skipped, as in :meth:`next_feedback`)."""
+        if not self._take_newer():
+            return None
+        assert self.latest is not None
+        return self.latest.feedback
 
     async def next_feedback(self, timeout: float | None = None) -> RobotFeedback | None:
         """Newest feedback newer than the one last returned; ``None`` after ``timeout`` s.

@@ -27,6 +27,7 @@ from forceplan.service.core.cell import Cell
 from forceplan.service.core.cycle import ArmStep, StepRecord
 from forceplan.service.core.robot import RobotState
 from forceplan.service.core.supervisor import State
+from forceplan.service.runtime.arrival_stepper import ArrivalStepper
 from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
 from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link, newest_arrival
@@ -58,6 +59,18 @@ class DaemonOptions:
 
 
 StateListener = Callable[[str, StepRecord], None]  # (arm, what its step saw and decided)
+
+
+@dataclass(slots=True)
+class SteppedCycle:
+    """One robot cycle stepped and answered, for the loop's bookkeeping after the reply."""
+
+    steps: dict[str, ArmStep]
+    objects: dict[str, StepRecord]  # a cooperative cell's held object, as of this step
+    latency: float  # s, from the first arm's arrival to the last target's send
+    received: float  # perf_counter() when the step began
+
+
 ADMIT_AFTER = 3  # plausible robot feedbacks in a row before the daemon believes a session
 
 
@@ -204,62 +217,67 @@ class Daemon:
         timeout = self.config.safety.feedback_timeout
         last_progress = 0.0
         have_feedback = False
-        while True:
-            if self._stopping.is_set() and not self._shutting_down:
-                self._begin_shutdown()
-                if not have_feedback:
+        stepper = ArrivalStepper(self.links, self._step)
+        stepper.start()
+        try:
+            while True:
+                if self._stopping.is_set() and not self._shutting_down:
+                    self._begin_shutdown()
+                    if not have_feedback:
+                        return
+                self._collector.after_cycle(self.cell.resting, time.monotonic())
+                # Polls only for a lockstep robot, and only when asked for; a cycle the links'
+                # callbacks stepped already needs no wait.
+                if self._spin.spin_s > 0.0 and not stepper.pending:
+                    await self._spin.until_arrival(lambda: newest_arrival(self.links.values()))
+                cycles = await stepper.next(timeout if have_feedback else 0.25)
+                self._record_link_events(recorder)
+                if not cycles:
+                    silent = stepper.take_silent()
+                    if have_feedback:
+                        self.cell.feedback_lost(silent)
+                        have_feedback = False
+                        self._record_transitions(recorder)
+                    if self._shutting_down or self._task_over():
+                        return
+                    continue
+                have_feedback = True
+                for cycle in cycles:
+                    self._record_cycle(recorder, cycle)
+                steps, received = cycles[-1].steps, cycles[-1].received
+                if self.options.progress_json and received - last_progress > PROGRESS_PERIOD_S:
+                    last_progress = received
+                    self._progress.write(progress_line(steps, self.cell, self.config.task.duration))
+                if self._finished(steps):
                     return
-            self._collector.after_cycle(self.cell.resting, time.monotonic())
-            if self._spin.spin_s > 0.0:  # only a lockstep robot, and only when asked for
-                await self._spin.until_arrival(lambda: newest_arrival(self.links.values()))
-            states = await self._next_states(timeout if have_feedback else 0.25)
-            received = time.perf_counter()
-            self._record_link_events(recorder)
-            if len(states) < len(self.links):
-                if have_feedback:
-                    self.cell.feedback_lost([name for name in self.links if name not in states])
-                    have_feedback = False
-                    self._record_transitions(recorder)
-                if self._shutting_down or self._task_over():
-                    return
-                continue
-            have_feedback = True
-            self.control.cycles += 1
-            for name, force in self.forces.items():
-                states[name] = force.apply(states[name])
-            steps = self.cell.step(states)
-            self._robot_t = max(step.record.t for step in steps.values())
-            for name, step in steps.items():
-                self.links[name].send(step.target)
-            arrivals = [a for a in (link.arrival_time() for link in self.links.values()) if a]
-            latency = time.perf_counter() - min(arrivals, default=received)
-            self._spin.saw(max(arrivals, default=received))
-            for name, step in steps.items():
-                recorder.write_cycle(_record(name, step.record, latency))
-                for listener in self.listeners:
-                    listener(name, step.record)
-            for name, record in self.cell.object_records().items():
-                recorder.write_cycle(_record(name, record, latency))
-                for listener in self.listeners:
-                    listener(name, record)
-            self._record_transitions(recorder)
-            self._record_loads(recorder)  # load identification (branch loadid): event and file
-            if self.options.progress_json and received - last_progress > PROGRESS_PERIOD_S:
-                last_progress = received
-                self._progress.write(progress_line(steps, self.cell, self.config.task.duration))
-            if self._finished(steps):
-                return
+        finally:
+            stepper.stop()
 
-    async def _next_states(self, timeout: float) -> dict[str, RobotState]:
-        """The arms' next states; an arm silent for `timeout` is missing (a cell steps only
-        when all have arrived)."""
-        links = self.links
-        if len(links) == 1:  # the common case, without a task per arm per cycle
-            name, link = next(iter(links.items()))
-            state = await link.next_state(timeout)
-            return {} if state is None else {name: state}
-        results = await asyncio.gather(*(link.next_state(timeout) for link in links.values()))
-        return {name: state for name, state in zip(links, results, strict=True) if state}
+    def _step(self, states: dict[str, RobotState]) -> SteppedCycle:
+        """One robot cycle: the step and its targets onto the wire (the reply's whole path)."""
+        received = time.perf_counter()
+        if self._recorder is not None:  # stamped before the step, as the loop always did
+            self._record_link_events(self._recorder)
+        self.control.cycles += 1
+        for name, force in self.forces.items():
+            states[name] = force.apply(states[name])
+        steps = self.cell.step(states)
+        self._robot_t = max(step.record.t for step in steps.values())
+        for name, step in steps.items():
+            self.links[name].send(step.target)
+        arrivals = [a for a in (link.arrival_time() for link in self.links.values()) if a]
+        latency = time.perf_counter() - min(arrivals, default=received)
+        self._spin.saw(max(arrivals, default=received))
+        return SteppedCycle(steps, self.cell.object_records(), latency, received)
+
+    def _record_cycle(self, recorder: Recorder, cycle: SteppedCycle) -> None:
+        records = {name: step.record for name, step in cycle.steps.items()}
+        for name, record in (records | cycle.objects).items():
+            recorder.write_cycle(_record(name, record, cycle.latency))
+            for listener in self.listeners:
+                listener(name, record)
+        self._record_transitions(recorder)
+        self._record_loads(recorder)  # load identification (branch loadid): event and file
 
     def _record_transitions(self, recorder: Recorder) -> None:
         arms = self.cell.arms.values()

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 from forceplan.adapters.egm.axes import from_abb_axes, to_abb_list
 from forceplan.adapters.egm.codec import decode_robot_state
+from forceplan.adapters.egm.messages import RobotFeedback
 from forceplan.adapters.egm.session import (
     Address,
     Dropped,
@@ -72,13 +74,24 @@ class EgmLink:
             self._endpoint = None
 
     async def next_state(self, timeout: float | None) -> RobotState | None:
+        feedback = await self._open_endpoint().next_feedback(timeout)
+        return None if feedback is None else self._state(feedback)
+
+    def take_state(self) -> RobotState | None:
+        feedback = self._open_endpoint().take_feedback()
+        return None if feedback is None else self._state(feedback)
+
+    def on_arrival(self, hook: Callable[[], None] | None) -> None:
+        self._open_endpoint().on_feedback = hook
+
+    def _open_endpoint(self) -> EgmSensorEndpoint:
         if self._endpoint is None:
             raise RuntimeError(f"{self.name}: link not open")
-        feedback = await self._endpoint.next_feedback(timeout)
-        if feedback is None:
-            return None
+        return self._endpoint
+
+    def _state(self, feedback: RobotFeedback) -> RobotState:
         joints = from_abb_axes(feedback.joints, j23_coupled=True) if self._coupled else None
-        epoch = self._endpoint.session.sessions
+        epoch = self._open_endpoint().session.sessions
         t = self._clock.seconds(feedback.time_ms, epoch)
         return state_from_feedback(feedback, t, epoch, joints)
 

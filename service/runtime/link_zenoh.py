@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections import Counter
+from collections.abc import Callable
 
 import zenoh
 
@@ -54,6 +55,7 @@ class ZenohLink:
         self._epoch = 0
         self._clock = RobotClock()
         self._events: list[LinkEvent] = []
+        self._hook: Callable[[], None] | None = None
 
     @property
     def name(self) -> str:
@@ -124,11 +126,23 @@ class ZenohLink:
         self._latest = item
         self.arrival = now
         self._fresh.set()
+        if self._hook is not None:
+            self._hook()
 
     async def next_state(self, timeout: float | None) -> RobotState | None:
         feedback = await self._next_feedback(timeout)
-        if feedback is None:
+        return None if feedback is None else self._state(feedback)
+
+    def take_state(self) -> RobotState | None:
+        if self._latest is self._returned or self._latest is None:
             return None
+        self._returned = self._latest
+        return self._state(self._latest)
+
+    def on_arrival(self, hook: Callable[[], None] | None) -> None:
+        self._hook = hook
+
+    def _state(self, feedback: RobotFeedback) -> RobotState:
         t = self._clock.seconds(feedback.time_ms, self._epoch)
         return state_from_feedback(feedback, t, self._epoch)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,6 +69,20 @@ class RobotLink(Protocol):
 
     def arrival_time(self) -> float | None:
         """`time.perf_counter()` at which the newest returned state arrived."""
+        ...
+
+
+@runtime_checkable
+class HookedLink(Protocol):
+    """A link that says when a state arrives, so the daemon steps from the socket's callback
+    instead of waking its loop's task for it (EGM and zenoh; `next_state` still works)."""
+
+    def take_state(self) -> RobotState | None:
+        """The newest state not yet returned (by this or `next_state`), or None: no wait."""
+        ...
+
+    def on_arrival(self, hook: Callable[[], None] | None) -> None:
+        """Call `hook` (on the loop's thread) whenever a new state has arrived; None: stop."""
         ...
 
 
