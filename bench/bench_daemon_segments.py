@@ -175,7 +175,8 @@ def main() -> None:
         print(
             f"{arm}: sim's reply latency p50 {latency['p50']:.1f} us, p99 {latency['p99']:.1f} us,"
             f" p99.9 {latency['p999']:.1f} us; {figures['missed_replies']}"
-            f" ({figures['missed_after_short_gap']} after a short gap) of"
+            f" ({figures['missed_before_first_reply']} before the first reply,"
+            f" {figures['missed_after_short_gap']} after a short gap) of"
             f" {figures['cycles']} cycles missed"
         )
 

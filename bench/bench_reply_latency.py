@@ -208,8 +208,9 @@ def _print(name: str, arm: dict[str, Any]) -> None:
     figures = "  ".join(f"{label} {_us(lat[key])}" for label, key in ROWS)
     print(
         f"{name:8s} cycles {arm['cycles']:7d}  replies {arm['replies']:7d}  "
-        f"missed {arm['missed_replies']:5d} ({arm['missed_after_short_gap']:4d} after a "
-        f"short gap)   reply latency {figures}"
+        f"missed {arm['missed_replies']:5d} ({arm['missed_before_first_reply']:d} before the "
+        f"first reply, {arm['missed_after_short_gap']:d} after a short gap)   reply latency "
+        f"{figures}"
     )
 
 

@@ -84,6 +84,10 @@ class _Arm:
     prev_answered: bool = True
     prev_short: bool = False  # the next feedback followed it within half a cycle
     missed_short: int = 0
+    heard: bool = False  # a reply has arrived, ever
+    early: bool = True  # the newest feedback was sent before any reply had arrived
+    prev_early: bool = True
+    missed_early: int = 0
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
 
 
@@ -102,14 +106,17 @@ class ReplyStats:
         if not a.prev_answered:
             a.missed += 1
             a.missed_short += a.prev_short
+            a.missed_early += a.prev_early
         short = now - a.sent < self._short_s  # False for the first (NaN)
         a.prev_sent, a.prev_answered, a.prev_short = a.sent, a.answered, short
-        a.sent, a.answered = now, False
+        a.prev_early = a.early
+        a.sent, a.answered, a.early = now, False, not a.heard
         a.cycles += 1
 
     def arrived(self, arm: int, at: float) -> None:
         """A datagram for arm ``arm`` arrived at ``at`` (possibly read later)."""
         a = self._arms[arm]
+        a.heard = True
         if at >= a.sent:
             if not a.answered:
                 a.answered = True
@@ -123,17 +130,22 @@ class ReplyStats:
 
     def summary(self) -> dict[str, Any]:
         """``{"arms": {name: {"cycles", "replies", "missed_replies", "missed_after_short_gap",
-        "reply_latency_us": {"p50", "p99", "p999", "max"}}}}``. ``cycles`` counts the
-        feedbacks whose fate is known: a last one still unanswered when the run ended is not
-        counted. ``missed_after_short_gap``: of the missed, those whose next feedback the sim
-        sent within half a cycle (it was late itself, and caught up): a sensor that answers
-        only the newest feedback, as EGM's rule has it, cannot answer the first of two that
-        arrive together."""
+        "missed_before_first_reply", "reply_latency_us": {"p50", "p99", "p999", "max"}}}}``.
+        ``cycles`` counts the feedbacks whose fate is known: a last one still unanswered when
+        the run ended is not counted.
+
+        ``missed_after_short_gap``: of the missed, those whose next feedback the sim sent
+        within half a cycle (it was late itself, and caught up): a sensor that answers only the
+        newest feedback, as EGM's rule has it, cannot answer the first of two that arrive
+        together. ``missed_before_first_reply``: of the missed, those sent before anything had
+        come back on the arm's channel: a sensor that admits a robot only after a few
+        plausible feedbacks (the daemon: 3) leaves the first of them unanswered."""
         out: dict[str, Any] = {}
         for name, a in zip(self.names, self._arms, strict=True):
             unsettled = not a.prev_answered
             missed = a.missed + unsettled
             missed_short = a.missed_short + (unsettled and a.prev_short)
+            missed_early = a.missed_early + (unsettled and a.prev_early)
             cycles = a.cycles - (0 if a.answered else 1)
             h = a.latency
 
@@ -145,6 +157,7 @@ class ReplyStats:
                 "replies": a.replies,
                 "missed_replies": missed,
                 "missed_after_short_gap": missed_short,
+                "missed_before_first_reply": missed_early,
                 "reply_latency_us": {
                     "p50": us(h.percentile(50.0)),
                     "p99": us(h.percentile(99.0)),

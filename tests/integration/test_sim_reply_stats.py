@@ -20,7 +20,14 @@ from tests.harness import EgmProbe, spawn_sim
 
 pytestmark = pytest.mark.integration
 
-KEYS = {"cycles", "replies", "missed_replies", "missed_after_short_gap", "reply_latency_us"}
+KEYS = {
+    "cycles",
+    "replies",
+    "missed_replies",
+    "missed_after_short_gap",
+    "missed_before_first_reply",
+    "reply_latency_us",
+}
 
 
 def _read(path: Path) -> dict[str, Any]:
@@ -31,6 +38,7 @@ def _read(path: Path) -> dict[str, Any]:
     assert set(arm["reply_latency_us"]) == {"p50", "p99", "p999", "max"}
     assert arm["cycles"] == arm["replies"] + arm["missed_replies"]
     assert 0 <= arm["missed_after_short_gap"] <= arm["missed_replies"]
+    assert 0 <= arm["missed_before_first_reply"] <= arm["missed_replies"]
     return dict(arm)
 
 

@@ -68,6 +68,23 @@ def test_misses_after_the_sim_caught_up_are_counted_apart() -> None:
     assert ReplyStats(["rob1"]).summary()["arms"]["rob1"]["missed_after_short_gap"] == 0
 
 
+def test_misses_before_the_sensor_first_answered_are_counted_apart() -> None:
+    """A sensor that admits a robot after 3 feedbacks leaves the first 2 unanswered; a miss
+    after its first reply is the loop's, whenever it comes."""
+    stats = ReplyStats(["rob1"], CYCLE)
+    for k in range(6):
+        stats.sent(0, k * CYCLE)
+        if k not in (0, 1, 4):
+            stats.arrived(0, k * CYCLE + 300e-6)
+    stats.sent(0, 6 * CYCLE)
+    arm = stats.summary()["arms"]["rob1"]
+    assert arm["missed_replies"] == 3 and arm["missed_before_first_reply"] == 2
+    unanswered = ReplyStats(["rob1"], CYCLE)
+    for k in range(3):
+        unanswered.sent(0, k * CYCLE)  # the last one's fate unknown: 2 missed, both early
+    assert unanswered.summary()["arms"]["rob1"]["missed_before_first_reply"] == 2
+
+
 def test_arms_are_independent_and_empty_arms_have_no_latency() -> None:
     stats = ReplyStats(["rob1", "rob2"])
     for k in range(5):
