@@ -188,6 +188,28 @@ def _daemon_line(log: Path, marker: str) -> str:
     return lines[-1][lines[-1].index(marker) :] if lines else f"{marker}(no line in its log)"
 
 
+def _own_misses(out: Path, missed_at: list[float | None]) -> str:
+    """Where the daemon's own misses (by the sim's count) lay in its recording: not stepped;
+    stepped late (arrival to send over 3 ms, the daemon's own doing); or answered in time by
+    the daemon's clock: the delay lay before the datagram reached it or after the send."""
+    try:
+        table = read_recording(out / "run.mcap").cycles["rob1"]
+    except (OSError, KeyError, ValueError) as exc:
+        return f"no recording ({exc})"
+    times = [t for t in missed_at if t is not None]
+    if not times:
+        return "the daemon's own misses: none"
+    index = np.clip(np.searchsorted(table.t, times), 0, len(table.t) - 1)
+    found = np.abs(table.t[index] - np.asarray(times)) < 0.001
+    late = found & (table.latency_s[index] > 0.003)
+    return (
+        f"the daemon's own misses ({len(times)} listed) in its recording: {int(np.sum(~found))} "
+        f"not stepped, {int(np.sum(late))} stepped late (arrival to send > 3 ms), "
+        f"{int(np.sum(found & ~late))} answered in time by its clock (delayed before its "
+        "arrival or after its send)"
+    )
+
+
 def _daemon_view(out: Path) -> str:
     """The daemon's own count of robot cycles it did not step (from its recording)."""
     try:
@@ -284,6 +306,8 @@ def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> 
             print(f"speed ratio daemon / replay: {_speed_ratio(daemon_sum, replay_sum)}")
         print(f"daemon's {_daemon_line(out / 'daemon' / 'daemon.log', 'lockstep: ')}")
     print(_daemon_view(out / "daemon"))
+    if not args.lockstep:
+        print(_own_misses(out / "daemon", daemon["own_missed_at_s"]))
     print(f"sim (echo):   {echo_sum}")
     print(f"sim (daemon): {daemon_sum}")
     if args.replay:

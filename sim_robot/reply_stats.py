@@ -26,6 +26,7 @@ __all__ = ["LatencyHistogram", "ReplyStats"]
 _SUB_BITS: Final = 8  # 256 sub-buckets per power of two above the exact range
 _EXACT: Final = 1 << _SUB_BITS  # values below this many µs have a bucket each
 _BUCKETS: Final = _EXACT + 40 * (_EXACT // 2)  # up to 2^48 µs, far beyond any run
+OWN_MISSES_LISTED: Final = 1000  # robot times of the sensor's own misses kept, per arm
 
 
 class LatencyHistogram:
@@ -88,6 +89,9 @@ class _Arm:
     early: bool = True  # the newest feedback was sent before any reply had arrived
     prev_early: bool = True
     missed_early: int = 0
+    t: float = math.nan  # robot time of the newest feedback (s)
+    prev_t: float = math.nan
+    own_missed_at: list[float] = field(default_factory=list)
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
 
 
@@ -99,18 +103,20 @@ class ReplyStats:
         self._arms = [_Arm() for _ in arms]
         self._short_s = cycle_s / 2.0
 
-    def sent(self, arm: int, now: float) -> None:
-        """Arm ``arm``'s feedback left at ``now``. The one before it is settled: answered, or
-        missed if nothing arrived before this send."""
+    def sent(self, arm: int, now: float, robot_t: float = math.nan) -> None:
+        """Arm ``arm``'s feedback (of robot time ``robot_t``, s) left at ``now``. The one
+        before it is settled: answered, or missed if nothing arrived before this send."""
         a = self._arms[arm]
         if not a.prev_answered:
             a.missed += 1
             a.missed_short += a.prev_short
             a.missed_early += a.prev_early
+            if not (a.prev_short or a.prev_early) and len(a.own_missed_at) < OWN_MISSES_LISTED:
+                a.own_missed_at.append(a.prev_t)
         short = now - a.sent < self._short_s  # False for the first (NaN)
         a.prev_sent, a.prev_answered, a.prev_short = a.sent, a.answered, short
-        a.prev_early = a.early
-        a.sent, a.answered, a.early = now, False, not a.heard
+        a.prev_early, a.prev_t = a.early, a.t
+        a.sent, a.answered, a.early, a.t = now, False, not a.heard, robot_t
         a.cycles += 1
 
     def arrived(self, arm: int, at: float) -> None:
@@ -130,7 +136,8 @@ class ReplyStats:
 
     def summary(self) -> dict[str, Any]:
         """``{"arms": {name: {"cycles", "replies", "missed_replies", "missed_after_short_gap",
-        "missed_before_first_reply", "reply_latency_us": {"p50", "p99", "p999", "max"}}}}``.
+        "missed_before_first_reply", "own_missed_at_s", "reply_latency_us": {"p50", "p99",
+        "p999", "max"}}}}``.
         ``cycles`` counts the feedbacks whose fate is known: a last one still unanswered when
         the run ended is not counted.
 
@@ -139,13 +146,19 @@ class ReplyStats:
         newest feedback, as EGM's rule has it, cannot answer the first of two that arrive
         together. ``missed_before_first_reply``: of the missed, those sent before anything had
         come back on the arm's channel: a sensor that admits a robot only after a few
-        plausible feedbacks (the daemon: 3) leaves the first of them unanswered."""
+        plausible feedbacks (the daemon: 3) leaves the first of them unanswered.
+        ``own_missed_at_s``: the robot times (s) of the other misses, the sensor's own (the
+        first ``OWN_MISSES_LISTED``), to find them in the sensor's own records."""
         out: dict[str, Any] = {}
         for name, a in zip(self.names, self._arms, strict=True):
             unsettled = not a.prev_answered
             missed = a.missed + unsettled
             missed_short = a.missed_short + (unsettled and a.prev_short)
             missed_early = a.missed_early + (unsettled and a.prev_early)
+            own_at = list(a.own_missed_at)
+            own_last = unsettled and not (a.prev_short or a.prev_early)
+            if own_last and len(own_at) < OWN_MISSES_LISTED:
+                own_at.append(a.prev_t)
             cycles = a.cycles - (0 if a.answered else 1)
             h = a.latency
 
@@ -158,6 +171,7 @@ class ReplyStats:
                 "missed_replies": missed,
                 "missed_after_short_gap": missed_short,
                 "missed_before_first_reply": missed_early,
+                "own_missed_at_s": [None if math.isnan(t) else round(t, 4) for t in own_at],
                 "reply_latency_us": {
                     "p50": us(h.percentile(50.0)),
                     "p99": us(h.percentile(99.0)),

@@ -182,7 +182,7 @@ class _Io:
         for i in range(len(cell.arms)):
             sent = self.transport.send(i, cell.feedback(i), cell.t, utilization)
             if replies is not None:
-                replies.sent(i, time.monotonic() if sent is None else sent)
+                replies.sent(i, time.monotonic() if sent is None else sent, cell.t)
             self.pending[i] = None
             self.replied[i] = False
 

@@ -42,7 +42,9 @@ class ArrivalStepper(Generic[Stepped]):
         self._links = {name: link for name, link in links.items() if isinstance(link, HookedLink)}
         self.active = len(self._links) == len(links) > 0  # else `next` pulls the states
         self._step = step
-        self._fresh: dict[str, RobotState] = {}
+        self._arrived: set[str] = set()  # hooked arms with a state not yet stepped
+        self._fresh: dict[str, RobotState] = {}  # taken while another arm's was not in
+        self._pulled: dict[str, RobotState] = {}  # the pulled arms' states, last `next`
         self._stepped: deque[Stepped] = deque()
         self._error: Exception | None = None
         self._waiter: asyncio.Future[None] | None = None
@@ -54,9 +56,9 @@ class ArrivalStepper(Generic[Stepped]):
             return
         self._running = True
         for name, link in self._links.items():
-            link.on_arrival(functools.partial(self._arrived, name))
+            link.on_arrival(functools.partial(self._on_arrival, name))
         for name in self._links:
-            self._arrived(name)
+            self._on_arrival(name)
 
     def stop(self) -> None:
         """No step after this: a datagram that comes late finds nobody to step it."""
@@ -72,18 +74,20 @@ class ArrivalStepper(Generic[Stepped]):
     def take_silent(self) -> list[str]:
         """After `next` found no cycle: the arms whose state did not come. The states of the
         others are dropped (a cell steps only when all its arms' have arrived)."""
-        silent = [name for name in self._all if name not in self._fresh]
-        self._fresh.clear()
-        return silent
+        heard = set(self._pulled) | self._arrived | set(self._fresh)
+        for name in self._arrived:
+            self._links[name].take_state()
+        self._arrived, self._fresh, self._pulled = set(), {}, {}
+        return [name for name in self._all if name not in heard]
 
     async def next(self, timeout: float) -> list[Stepped]:
         """The cycles stepped since the last call, oldest first; waits up to `timeout` s for
         one ([]: none came). Links that do not call back are read and stepped here."""
         if not self.active:
-            self._fresh = await next_states(self._all, timeout)
-            if len(self._fresh) < len(self._all):
+            self._pulled = await next_states(self._all, timeout)
+            if len(self._pulled) < len(self._all):
                 return []
-            states, self._fresh = self._fresh, {}
+            states, self._pulled = self._pulled, {}
             return [self._step(states)]
         if not self._stepped and self._error is None:
             loop = asyncio.get_running_loop()
@@ -101,16 +105,22 @@ class ArrivalStepper(Generic[Stepped]):
         self._stepped.clear()
         return stepped
 
-    def _arrived(self, name: str) -> None:
+    def _on_arrival(self, name: str) -> None:
         if not self._running:
             return
-        state = self._links[name].take_state()
-        if state is None:
+        self._arrived.add(name)
+        if len(self._arrived) < len(self._links):
             return
-        self._fresh[name] = state
-        if len(self._fresh) < len(self._links):
+        # Taken only now, each link's newest: one that came twice meanwhile counts the older
+        # as superseded, as the link's own `next_state` would.
+        for arm, link in self._links.items():
+            state = link.take_state()
+            if state is not None:
+                self._fresh[arm] = state
+        if len(self._fresh) < len(self._links):  # at the start: not every arm had a state
+            self._arrived = set(self._fresh)
             return
-        states, self._fresh = self._fresh, {}
+        states, self._fresh, self._arrived = self._fresh, {}, set()
         try:
             self._stepped.append(self._step(states))
         except Exception as exc:  # raised by `next` in the loop's task, not lost in a callback

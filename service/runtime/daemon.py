@@ -1,9 +1,11 @@
-"""The controller daemon: one asyncio task that steps the cell on every robot cycle.
+"""The controller daemon: steps the cell on every robot cycle, on one event loop.
 
-The robot is the clock: a step runs when every arm's state for the cycle has arrived. The
-daemon owns the links, the recorder, signals and shutdown; operator commands go through its
-`control` (`service.runtime.control.CellControl`), the control itself is the core's
-`Cell` (service.core.cell).
+The robot is the clock: a step runs when every arm's state for the cycle has arrived, in the
+links' arrival callback (`arrival_stepper`), which sends the targets from there; one asyncio
+task does the rest of each cycle after the reply (recording, telemetry, transitions, progress,
+the end of the task). The daemon owns the links, the recorder, signals and shutdown; operator
+commands go through its `control` (`service.runtime.control.CellControl`), the control itself
+is the core's `Cell` (service.core.cell).
 """
 
 from __future__ import annotations

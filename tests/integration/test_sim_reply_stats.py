@@ -26,6 +26,7 @@ KEYS = {
     "missed_replies",
     "missed_after_short_gap",
     "missed_before_first_reply",
+    "own_missed_at_s",
     "reply_latency_us",
 }
 
@@ -39,6 +40,8 @@ def _read(path: Path) -> dict[str, Any]:
     assert arm["cycles"] == arm["replies"] + arm["missed_replies"]
     assert 0 <= arm["missed_after_short_gap"] <= arm["missed_replies"]
     assert 0 <= arm["missed_before_first_reply"] <= arm["missed_replies"]
+    own = arm["missed_replies"] - arm["missed_before_first_reply"] - arm["missed_after_short_gap"]
+    assert len(arm["own_missed_at_s"]) == own  # a short run lists them all
     return dict(arm)
 
 

@@ -117,6 +117,16 @@ async def test_a_state_that_came_before_the_start_is_stepped_at_the_start() -> N
     assert stepped == [{"a": 0.004}]
 
 
+async def test_a_state_taken_at_the_start_waits_for_the_other_arm_s() -> None:
+    a, b = CallingLink("a"), CallingLink("b")
+    stepper, stepped = _stepper({"a": a, "b": b})
+    a.arrive(_state(0.004))
+    stepper.start()  # a's is taken, b has none: no step, and a's is not lost
+    assert stepped == []
+    b.arrive(_state(0.004))
+    assert stepped == [{"a": 0.004, "b": 0.004}]
+
+
 async def test_a_timeout_names_the_silent_arms_and_drops_the_others_states() -> None:
     a, b = CallingLink("a"), CallingLink("b")
     stepper, stepped = _stepper({"a": a, "b": b})

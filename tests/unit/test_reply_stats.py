@@ -79,10 +79,23 @@ def test_misses_before_the_sensor_first_answered_are_counted_apart() -> None:
     stats.sent(0, 6 * CYCLE)
     arm = stats.summary()["arms"]["rob1"]
     assert arm["missed_replies"] == 3 and arm["missed_before_first_reply"] == 2
+    assert arm["own_missed_at_s"] == [None]  # no robot times given: the one own miss, unnamed
     unanswered = ReplyStats(["rob1"], CYCLE)
     for k in range(3):
         unanswered.sent(0, k * CYCLE)  # the last one's fate unknown: 2 missed, both early
     assert unanswered.summary()["arms"]["rob1"]["missed_before_first_reply"] == 2
+
+
+def test_the_sensor_s_own_misses_are_listed_by_robot_time() -> None:
+    """To be found in the sensor's own records: neither the early nor the short-gap ones."""
+    stats = ReplyStats(["rob1"], CYCLE)
+    for k in range(8):
+        stats.sent(0, k * CYCLE, 10.0 + k * CYCLE)
+        if k not in (0, 3, 5):  # 0: before the first reply; 3 and 5: the sensor's own
+            stats.arrived(0, k * CYCLE + 300e-6)
+    stats.sent(0, 8 * CYCLE, 10.0 + 8 * CYCLE)
+    arm = stats.summary()["arms"]["rob1"]
+    assert arm["missed_replies"] == 3 and arm["own_missed_at_s"] == [10.012, 10.02]
 
 
 def test_arms_are_independent_and_empty_arms_have_no_latency() -> None:
