@@ -51,7 +51,7 @@ from common import REPO, machine
 
 from forceplan.adapters.egm import egm_pb2 as pb
 from forceplan.adapters.egm.axes import to_abb_axes
-from forceplan.service.analysis.telemetry import read_recording
+from forceplan.service.analysis.telemetry import CycleTable, read_recording
 from forceplan.service.config import load_experiment
 from forceplan.service.processes import drain_into
 from tests.harness import EgmProbe, spawn_sim
@@ -188,14 +188,18 @@ def _daemon_line(log: Path, marker: str) -> str:
     return lines[-1][lines[-1].index(marker) :] if lines else f"{marker}(no line in its log)"
 
 
-def _own_misses(out: Path, missed_at: list[float | None]) -> str:
+def _daemon_table(out: Path) -> CycleTable | str:
+    """The daemon's recorded cycles of rob1, or why there are none."""
+    try:
+        return read_recording(out / "run.mcap").cycles["rob1"]
+    except (OSError, KeyError, ValueError) as exc:
+        return f"no recording ({exc})"
+
+
+def _own_misses(table: CycleTable, missed_at: list[float | None]) -> str:
     """Where the daemon's own misses (by the sim's count) lay in its recording: not stepped;
     stepped late (arrival to send over 3 ms, the daemon's own doing); or answered in time by
     the daemon's clock: the delay lay before the datagram reached it or after the send."""
-    try:
-        table = read_recording(out / "run.mcap").cycles["rob1"]
-    except (OSError, KeyError, ValueError) as exc:
-        return f"no recording ({exc})"
     times = [t for t in missed_at if t is not None]
     if not times:
         return "the daemon's own misses: none"
@@ -210,12 +214,8 @@ def _own_misses(out: Path, missed_at: list[float | None]) -> str:
     )
 
 
-def _daemon_view(out: Path) -> str:
+def _daemon_view(table: CycleTable) -> str:
     """The daemon's own count of robot cycles it did not step (from its recording)."""
-    try:
-        table = read_recording(out / "run.mcap").cycles["rob1"]
-    except (OSError, KeyError, ValueError) as exc:
-        return f"no recording ({exc})"
     steps = np.round(np.diff(table.t) / 0.004).astype(int)
     missed = int(np.sum(steps[steps > 1] - 1))
     lat = table.latency_s * 1e3
@@ -305,9 +305,13 @@ def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> 
             print(f"speed: replay of the daemon's targets {_speed(replay_sum)}")
             print(f"speed ratio daemon / replay: {_speed_ratio(daemon_sum, replay_sum)}")
         print(f"daemon's {_daemon_line(out / 'daemon' / 'daemon.log', 'lockstep: ')}")
-    print(_daemon_view(out / "daemon"))
-    if not args.lockstep:
-        print(_own_misses(out / "daemon", daemon["own_missed_at_s"]))
+    table = _daemon_table(out / "daemon")  # read once: a 10-minute recording is 46 MB
+    if isinstance(table, str):
+        print(table)
+    else:
+        print(_daemon_view(table))
+        if not args.lockstep:
+            print(_own_misses(table, daemon["own_missed_at_s"]))
     print(f"sim (echo):   {echo_sum}")
     print(f"sim (daemon): {daemon_sum}")
     if args.replay:
