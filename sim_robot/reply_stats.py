@@ -15,7 +15,7 @@ Memory is bounded: latencies go into a fixed log-linear histogram (exact to 1 µ
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Final
 
 import numpy as np
@@ -94,6 +94,15 @@ class _Arm:
     own_missed_at: list[float] = field(default_factory=list)
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
 
+    def count_miss(self) -> None:
+        """The previous feedback got no reply: count it, and why when the sensor is excused."""
+        self.missed += 1
+        self.missed_short += self.prev_short
+        self.missed_early += self.prev_early
+        own = not (self.prev_short or self.prev_early)
+        if own and len(self.own_missed_at) < OWN_MISSES_LISTED:
+            self.own_missed_at.append(self.prev_t)
+
 
 class ReplyStats:
     """Per-arm reply bookkeeping, driven with monotonic times (s) by the sim's runner."""
@@ -108,11 +117,7 @@ class ReplyStats:
         before it is settled: answered, or missed if nothing arrived before this send."""
         a = self._arms[arm]
         if not a.prev_answered:
-            a.missed += 1
-            a.missed_short += a.prev_short
-            a.missed_early += a.prev_early
-            if not (a.prev_short or a.prev_early) and len(a.own_missed_at) < OWN_MISSES_LISTED:
-                a.own_missed_at.append(a.prev_t)
+            a.count_miss()
         short = now - a.sent < self._short_s  # False for the first (NaN)
         a.prev_sent, a.prev_answered, a.prev_short = a.sent, a.answered, short
         a.prev_early, a.prev_t = a.early, a.t
@@ -150,15 +155,11 @@ class ReplyStats:
         ``own_missed_at_s``: the robot times (s) of the other misses, the sensor's own (the
         first ``OWN_MISSES_LISTED``), to find them in the sensor's own records."""
         out: dict[str, Any] = {}
-        for name, a in zip(self.names, self._arms, strict=True):
-            unsettled = not a.prev_answered
-            missed = a.missed + unsettled
-            missed_short = a.missed_short + (unsettled and a.prev_short)
-            missed_early = a.missed_early + (unsettled and a.prev_early)
-            own_at = list(a.own_missed_at)
-            own_last = unsettled and not (a.prev_short or a.prev_early)
-            if own_last and len(own_at) < OWN_MISSES_LISTED:
-                own_at.append(a.prev_t)
+        for name, arm in zip(self.names, self._arms, strict=True):
+            # The previous feedback, still unanswered, is settled as the next send would.
+            a = replace(arm, own_missed_at=list(arm.own_missed_at))
+            if not a.prev_answered:
+                a.count_miss()
             cycles = a.cycles - (0 if a.answered else 1)
             h = a.latency
 
@@ -168,10 +169,12 @@ class ReplyStats:
             out[name] = {
                 "cycles": cycles,
                 "replies": a.replies,
-                "missed_replies": missed,
-                "missed_after_short_gap": missed_short,
-                "missed_before_first_reply": missed_early,
-                "own_missed_at_s": [None if math.isnan(t) else round(t, 4) for t in own_at],
+                "missed_replies": a.missed,
+                "missed_after_short_gap": a.missed_short,
+                "missed_before_first_reply": a.missed_early,
+                "own_missed_at_s": [
+                    None if math.isnan(t) else round(t, 4) for t in a.own_missed_at
+                ],
                 "reply_latency_us": {
                     "p50": us(h.percentile(50.0)),
                     "p99": us(h.percentile(99.0)),
