@@ -134,10 +134,8 @@ class ZenohLink:
         return None if feedback is None else self._state(feedback)
 
     def take_state(self) -> RobotState | None:
-        if self._latest is self._returned or self._latest is None:
-            return None
-        self._returned = self._latest
-        return self._state(self._latest)
+        feedback = self._take_latest()
+        return None if feedback is None else self._state(feedback)
 
     def on_arrival(self, hook: Callable[[], None] | None) -> None:
         self._hook = hook
@@ -158,8 +156,14 @@ class ZenohLink:
             # A stalled loop can time out with the feedback already here: it is looked at below.
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._fresh.wait(), timeout)
-            if self._session is None or self._latest is self._returned:
+            if self._session is None:
                 return None
+        return self._take_latest()
+
+    def _take_latest(self) -> RobotFeedback | None:
+        """The newest feedback, if not returned yet (it is now), else None."""
+        if self._latest is self._returned:
+            return None
         self._returned = self._latest
         return self._latest
 
