@@ -57,7 +57,7 @@ from forceplan.service.processes import drain_into
 from tests.harness import EgmProbe, spawn_sim
 from tests.integration.processes import running_cell
 
-ROWS = (("p50", "p50"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))
+ROWS = (("p50", "p50"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"), ("mean", "mean"))
 
 
 def _echo(
@@ -182,6 +182,23 @@ def _ratio_of(summary: str, baseline: str) -> float:
     return float("nan") if speed is None or not base else speed / base
 
 
+def _wall_per_cycle(name: str, summary: str, arm: dict[str, Any]) -> str:
+    """Lockstep: where a cycle's wall time went, by the sim's clock. `busy` is the sim's own
+    step and send; the reply's mean latency is the sensor's part; the rest is the sim seeing
+    the reply (and, over the run, its waits for the replies that never came)."""
+    m = re.search(r"after (\d+) cycles .* ([\d.]+) s wall\).* busy ([\d.]+) s", summary)
+    mean = arm["reply_latency_us"]["mean"]
+    if not m or mean is None:
+        return f"{name}: (no figures)"
+    cycles, wall, busy = int(m.group(1)), float(m.group(2)), float(m.group(3))
+    per_cycle, busy_us = wall / cycles * 1e6, busy / cycles * 1e6
+    rest = per_cycle - busy_us - mean
+    return (
+        f"{name:8s} wall per cycle {per_cycle:6.0f} us = sim busy {busy_us:4.0f}"
+        f" + reply (mean) {mean:4.0f} + the rest {rest:4.0f}"
+    )
+
+
 def _daemon_line(log: Path, marker: str) -> str:
     """The daemon log's last line holding `marker`, from the marker on."""
     lines = [line for line in log.read_text().splitlines() if marker in line]
@@ -300,6 +317,10 @@ def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> 
     if args.lockstep:
         print(f"speed: echo {_speed(echo_sum)}, daemon {_speed(daemon_sum)}")
         print(f"speed ratio daemon / echo: {_speed_ratio(daemon_sum, echo_sum)} (target 0.7)")
+        print(_wall_per_cycle("echo", echo_sum, echo))
+        print(_wall_per_cycle("daemon", daemon_sum, daemon))
+        if args.replay:
+            print(_wall_per_cycle("replay", replay_sum, replay))
         found["speed"] = _ratio_of(daemon_sum, echo_sum)
         if args.replay:
             print(f"speed: replay of the daemon's targets {_speed(replay_sum)}")

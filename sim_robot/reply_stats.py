@@ -36,6 +36,7 @@ class LatencyHistogram:
     def __init__(self) -> None:
         self.counts: NDArray[np.int64] = np.zeros(_BUCKETS, dtype=np.int64)
         self.total = 0
+        self.sum_us = 0.0  # exact, for the mean: in lockstep, mean × count is the wall it cost
         self.max_us = 0.0
 
     @staticmethod
@@ -63,7 +64,12 @@ class LatencyHistogram:
             us = 0.0
         self.counts[self.bucket(int(us))] += 1
         self.total += 1
+        self.sum_us += us
         self.max_us = max(self.max_us, us)
+
+    def mean(self) -> float:
+        """The mean latency, µs (exact, not bucketed); NaN when empty."""
+        return self.sum_us / self.total if self.total else math.nan
 
     def percentile(self, p: float) -> float:
         """The p-th percentile (0-100), µs; NaN when empty. Never above the maximum."""
@@ -142,7 +148,7 @@ class ReplyStats:
     def summary(self) -> dict[str, Any]:
         """``{"arms": {name: {"cycles", "replies", "missed_replies", "missed_after_short_gap",
         "missed_before_first_reply", "own_missed_at_s", "reply_latency_us": {"p50", "p99",
-        "p999", "max"}}}}``.
+        "p999", "max", "mean"}}}}``.
         ``cycles`` counts the feedbacks whose fate is known: a last one still unanswered when
         the run ended is not counted.
 
@@ -180,6 +186,7 @@ class ReplyStats:
                     "p99": us(h.percentile(99.0)),
                     "p999": us(h.percentile(99.9)),
                     "max": us(h.max_us) if h.total else None,
+                    "mean": us(h.mean()),
                 },
             }
         return {"arms": out}

@@ -36,7 +36,9 @@ def _read(path: Path) -> dict[str, Any]:
     assert set(data) == {"arms"} and set(data["arms"]) == {"rob1"}
     arm = data["arms"]["rob1"]
     assert set(arm) == KEYS
-    assert set(arm["reply_latency_us"]) == {"p50", "p99", "p999", "max"}
+    assert set(arm["reply_latency_us"]) == {"p50", "p99", "p999", "max", "mean"}
+    lat = arm["reply_latency_us"]
+    assert lat["p50"] <= lat["max"] and 0.0 < lat["mean"] <= lat["max"]
     assert arm["cycles"] == arm["replies"] + arm["missed_replies"]
     assert 0 <= arm["missed_after_short_gap"] <= arm["missed_replies"]
     assert 0 <= arm["missed_before_first_reply"] <= arm["missed_replies"]

@@ -23,7 +23,13 @@ def test_replies_misses_and_latency() -> None:
     arm = stats.summary()["arms"]["rob1"]
     # the 100th feedback is unanswered when the run ends: its fate is unknown, not counted
     assert arm["cycles"] == 99 and arm["replies"] == 90 and arm["missed_replies"] == 9
-    assert arm["reply_latency_us"] == {"p50": 250.0, "p99": 250.0, "p999": 250.0, "max": 250.0}
+    assert arm["reply_latency_us"] == {
+        "p50": 250.0,
+        "p99": 250.0,
+        "p999": 250.0,
+        "max": 250.0,
+        "mean": 250.0,
+    }
 
 
 def test_a_reply_read_after_the_next_send_counts_for_its_own_cycle() -> None:
@@ -37,6 +43,7 @@ def test_a_reply_read_after_the_next_send_counts_for_its_own_cycle() -> None:
     arm = stats.summary()["arms"]["rob1"]
     assert arm["replies"] == 2 and arm["missed_replies"] == 0 and arm["cycles"] == 2
     assert arm["reply_latency_us"]["max"] == pytest.approx(3000.0)
+    assert arm["reply_latency_us"]["mean"] == pytest.approx((3000.0 + 100.0) / 2)
 
 
 def test_late_reply_is_a_miss_and_answers_the_next_cycle() -> None:
@@ -109,7 +116,13 @@ def test_arms_are_independent_and_empty_arms_have_no_latency() -> None:
     arms = stats.summary()["arms"]
     assert arms["rob1"]["missed_replies"] == 0 and arms["rob1"]["replies"] == 5
     assert arms["rob2"]["missed_replies"] == 5 and arms["rob2"]["replies"] == 0
-    assert arms["rob2"]["reply_latency_us"] == {"p50": None, "p99": None, "p999": None, "max": None}
+    assert arms["rob2"]["reply_latency_us"] == {
+        "p50": None,
+        "p99": None,
+        "p999": None,
+        "max": None,
+        "mean": None,
+    }
 
 
 def test_arrival_before_any_send_is_ignored() -> None:
