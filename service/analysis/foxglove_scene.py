@@ -40,7 +40,6 @@ from forceplan.service.analysis.foxglove_schemas import (
     Schema,
 )
 from forceplan.service.core.phases import task_frame
-from forceplan.service.core.vec import cross3
 
 __all__ = ["ROBOT_DESCRIPTION_TOPIC", "TF_TOPIC", "FoxgloveScene", "SceneMessage"]
 
@@ -83,30 +82,30 @@ def _quaternion(rotation: FloatArray) -> dict[str, float]:
     return {k: round(float(getattr(q, k)), 7) for k in "xyzw"}
 
 
-_Placement = tuple[dict[str, float], dict[str, float]]  # translation, rotation (encoded)
+# A placement as the JSON of a transform's "translation" and "rotation" members. The /tf
+# messages are built from such fragments: the same bytes json.dumps gives (`repr` of the
+# rounded floats, in the same order), at a third of its cost.
+_Placement = str
 
 
 def _placement(placement: pin.SE3) -> _Placement:
-    return _xyz(placement.translation), _quaternion(placement.rotation)
+    x, y, z = placement.translation.tolist()
+    q = pin.Quaternion(placement.rotation)
+    q.normalize()
+    qx, qy, qz, qw = q.coeffs().tolist()  # pinocchio's (Eigen's) order: x, y, z, w
+    translation = f'{{"x":{round(x, 6)!r},"y":{round(y, 6)!r},"z":{round(z, 6)!r}}}'
+    rotation = f'"x":{round(qx, 7)!r},"y":{round(qy, 7)!r},"z":{round(qz, 7)!r}'
+    return f'"translation":{translation},"rotation":{{{rotation},"w":{round(qw, 7)!r}}}'
 
 
-def _transform(stamp: dict[str, int], parent: str, child: str, pose: _Placement) -> dict[str, Any]:
-    return {
-        "timestamp": stamp,
-        "parent_frame_id": parent,
-        "child_frame_id": child,
-        "translation": pose[0],
-        "rotation": pose[1],
-    }
+def _frame_ids(parent: str, child: str) -> str:
+    return f'"parent_frame_id":{json.dumps(parent)},"child_frame_id":{json.dumps(child)}'
 
 
-def _x_onto(direction: FloatArray) -> FloatArray:
-    """A rotation taking +x onto the unit vector ``direction`` (an arrow's orientation)."""
-    x = direction
-    helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    y = cross3(helper, x)  # (numpy's general cross is slow for one pair)
-    y /= np.linalg.norm(y)
-    return np.column_stack((x, y, cross3(x, y)))
+def _stamp(t: float) -> str:
+    ns = max(round(t * 1e9), 0)
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return f'{{"sec":{sec},"nsec":{nsec}}}'
 
 
 def _pose(position: FloatArray, rotation: FloatArray) -> dict[str, Any]:
@@ -167,8 +166,8 @@ class _ArmScene:
         self.root = root_link(urdf_text)
         self.base = _se3(arm.base_xyz, arm.base_rpy)
         self.tcp = _se3(cell.tool.tcp_xyz, cell.tool.tcp_rpy)
-        # (parent frame, child frame, parent id, child id, the fixed placement or None)
-        self.links: list[tuple[str, str, int, int, _Placement | None]] = []
+        # (the frame ids' JSON, parent id, child id, the fixed placement or None)
+        self.links: list[tuple[str, int, int, _Placement | None]] = []
         pin.framesForwardKinematics(self.model, self.data, pin.neutral(self.model))
         for joint in robot_joints(urdf_text):
             ids = [self.model.getFrameId(link) for link in (joint.parent, joint.child)]
@@ -177,50 +176,66 @@ class _ArmScene:
             fixed = None
             if joint.kind == "fixed":  # the same at every q: encoded once
                 fixed = _placement(self.data.oMf[ids[0]].actInv(self.data.oMf[ids[1]]))
-            names = frame(name, joint.parent), frame(name, joint.child)
-            self.links.append((*names, ids[0], ids[1], fixed))
+            ids_json = _frame_ids(frame(name, joint.parent), frame(name, joint.child))
+            self.links.append((ids_json, ids[0], ids[1], fixed))
         base = _se3(arm.base_xyz, arm.base_rpy)
         tcp = _se3(cell.tool.tcp_xyz, cell.tool.tcp_rpy)
-        self.statics = [
-            (WORLD, frame(name, self.root), _placement(base)),
-            (frame(name, "tool0"), frame(name, "tcp"), _placement(tcp)),
+        self.statics = [  # the frame ids and the placement, both encoded once
+            f"{_frame_ids(WORLD, frame(name, self.root))},{_placement(base)}",
+            f"{_frame_ids(frame(name, 'tool0'), frame(name, 'tcp'))},{_placement(tcp)}",
         ]
         self.scene_tick = -1
         self.path_tick = -1
         self.path = _PathLine()
         self.nominal = _PathLine()
 
-    def transforms(self, t: float, q: FloatArray) -> list[dict[str, Any]]:
-        """World → base, each URDF joint's parent → child link, tool0 → tcp, at joints q."""
+    def transforms(self, t: float, q: FloatArray) -> bytes:
+        """The foxglove.FrameTransforms JSON: world → base, each URDF joint's parent → child
+        link, tool0 → tcp, at joints q."""
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
         placements = self.data.oMf
-        stamp = _time(t)
-        out = [_transform(stamp, parent, child, pose) for parent, child, pose in self.statics]
-        for parent, child, parent_id, child_id, fixed in self.links:
+        stamp = _stamp(t)
+        out = [f'{{"timestamp":{stamp},{static}}}' for static in self.statics]
+        for ids_json, parent_id, child_id, fixed in self.links:
             pose = fixed or _placement(placements[parent_id].actInv(placements[child_id]))
-            out.append(_transform(stamp, parent, child, pose))
-        return out
+            out.append(f'{{"timestamp":{stamp},{ids_json},{pose}}}')
+        return ('{"transforms":[' + ",".join(out) + "]}").encode()
 
 
-def _arrow(tip: FloatArray, force: FloatArray, color: dict[str, float]) -> list[dict[str, Any]]:
-    """An arrow ending at ``tip`` along ``force`` (the push of the tool), 1 cm per N."""
-    size = float(np.linalg.norm(force))
+def _arrow(tip: Sequence[float], force: Sequence[float], color: dict[str, float]) -> bytes | None:
+    """The JSON of a foxglove.ArrowPrimitive ending at ``tip`` along ``force`` (the push of
+    the tool), 1 cm per N; None when too short to draw. In floats: numpy's small arrays cost
+    more than the arithmetic."""
+    fx, fy, fz = force
+    size = math.sqrt(fx * fx + fy * fy + fz * fz)
     length = size * FORCE_SCALE
     if not length > 1e-3:
-        return []
-    direction = force / size
+        return None
+    dx, dy, dz = fx / size, fy / size, fz / size
+    # y = helper × d, normalised (helper: +z, or +y when d is near z), then z = d × y
+    hy, hz = (0.0, 1.0) if abs(dz) < 0.9 else (1.0, 0.0)
+    yx, yy, yz = hy * dz - hz * dy, hz * dx, -hy * dx
+    n = math.sqrt(yx * yx + yy * yy + yz * yz)
+    yx, yy, yz = yx / n, yy / n, yz / n
+    rotation = np.array(
+        ((dx, yx, dy * yz - dz * yy), (dy, yy, dz * yx - dx * yz), (dz, yz, dx * yy - dy * yx))
+    )
     head = min(0.02, 0.3 * length)
-    return [
-        {
-            "pose": _pose(tip - length * direction, _x_onto(direction)),
-            "shaft_length": round(length - head, 6),
-            "shaft_diameter": 0.006,
-            "head_length": round(head, 6),
-            "head_diameter": 0.016,
-            "color": color,
-        }
-    ]
+    position = (tip[0] - length * dx, tip[1] - length * dy, tip[2] - length * dz)
+    pose = {"position": _xyz(position), "orientation": _quaternion(rotation)}
+    arrow = {"pose": pose, "shaft_length": round(length - head, 6), "shaft_diameter": 0.006}
+    arrow |= {"head_length": round(head, 6), "head_diameter": 0.016, "color": color}
+    return _json(arrow)
+
+
+def _update(t: float, entity_id: str, kind: str, primitives: list[bytes]) -> bytes:
+    """A foxglove.SceneUpdate of one entity whose ``kind`` list (e.g. "lines") holds these
+    already encoded primitives (spliced in: each is encoded once, not once per update)."""
+    update = _json({"deletions": [], "entities": [_entity(t, entity_id, **{kind: []})]})
+    tail = b"[]}]}"  # the entity's (last) list, the entities and the update close
+    assert update.endswith(tail)
+    return update[: -len(tail)] + b"[" + b",".join(primitives) + b"]}]}"
 
 
 class FoxgloveScene:
@@ -235,6 +250,7 @@ class FoxgloveScene:
         self.arms = {name: _ArmScene(name, cell, urdf_path, urdf_text) for name in arms}
         surface = cell.surface if surface_task else None
         self.R_task = None if surface is None else task_frame(np.asarray(surface.normal, float))
+        self._task_rows = [] if self.R_task is None else self.R_task.tolist()
 
     @classmethod
     def from_meta(cls, meta: dict[str, Any]) -> FoxgloveScene | None:
@@ -284,8 +300,7 @@ class FoxgloveScene:
         q, x = np.asarray(record["q"], dtype=float), np.asarray(record["x"], dtype=float)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(x))):
             return []
-        transforms = {"transforms": arm.transforms(t, q)}
-        out = [SceneMessage(TF_TOPIC, FRAME_TRANSFORMS, t, _json(transforms))]
+        out = [SceneMessage(TF_TOPIC, FRAME_TRANSFORMS, t, arm.transforms(t, q))]
         if self.R_task is not None:
             out.append(self._forces(t, arm_name, x, record))
         arm.path.add(x)
@@ -300,13 +315,15 @@ class FoxgloveScene:
 
     def _forces(self, t: float, arm: str, x: FloatArray, record: dict[str, Any]) -> SceneMessage:
         assert self.R_task is not None
-        arrows: list[dict[str, Any]] = []
+        arrows = []
+        tip = x.tolist()
         for name, color in (("f", _ORANGE), ("f_d", _GREEN)):
-            force = self.R_task @ np.asarray(record[name], dtype=float)
-            if np.all(np.isfinite(force)):
-                arrows += _arrow(x, force, color)
-        update = {"deletions": [], "entities": [_entity(t, "force", arrows=arrows)]}
-        return SceneMessage(f"/{arm}/force", SCENE_UPDATE, t, _json(update))
+            f = record[name]
+            force = [r[0] * f[0] + r[1] * f[1] + r[2] * f[2] for r in self._task_rows]
+            if all(map(math.isfinite, force)) and (arrow := _arrow(tip, force, color)):
+                arrows.append(arrow)
+        data = _update(t, "force", "arrows", arrows)
+        return SceneMessage(f"/{arm}/force", SCENE_UPDATE, t, data)
 
     def _paths(self, t: float, arm: _ArmScene) -> SceneMessage:
         lines = [
@@ -314,8 +331,5 @@ class FoxgloveScene:
             for line, color in ((arm.path, _BLUE), (arm.nominal, _GREEN))
             if len(line.points) >= 2
         ]
-        update = _json({"deletions": [], "entities": [_entity(t, "path", lines=[])]})
-        tail = b"[]}]}"  # the entity's (last) "lines" list, the entities and the update close
-        assert update.endswith(tail)
-        data = update[: -len(tail)] + b"[" + b",".join(lines) + b"]}]}"
+        data = _update(t, "path", "lines", lines)
         return SceneMessage(f"/{arm.name}/path", SCENE_UPDATE, t, data)
