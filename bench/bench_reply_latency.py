@@ -54,6 +54,7 @@ from forceplan.adapters.egm.axes import to_abb_axes
 from forceplan.service.analysis.telemetry import CycleTable, read_recording
 from forceplan.service.config import load_experiment
 from forceplan.service.processes import drain_into
+from forceplan.service.runtime.daemon import ARRIVED_KEY
 from tests.harness import EgmProbe, spawn_sim
 from tests.integration.processes import running_cell
 
@@ -213,21 +214,36 @@ def _daemon_table(out: Path) -> CycleTable | str:
         return f"no recording ({exc})"
 
 
-def _own_misses(table: CycleTable, missed_at: list[float | None]) -> str:
+def _own_misses(table: CycleTable, arm: dict[str, Any]) -> str:
     """Where the daemon's own misses (by the sim's count) lay in its recording: not stepped;
     stepped late (arrival to send over 3 ms, the daemon's own doing); or answered in time by
-    the daemon's clock: the delay lay before the datagram reached it or after the send."""
-    times = [t for t in missed_at if t is not None]
-    if not times:
+    the daemon's clock. For those, the sim's send time and the daemon's arrival time (one
+    monotonic clock) tell a datagram that reached the loop late from a reply late on its
+    way back."""
+    listed = [(t, s) for t, s in zip(arm["own_missed_at_s"], arm["own_missed_sent_s"], strict=True)]
+    listed = [(t, s) for t, s in listed if t is not None]
+    if not listed:
         return "the daemon's own misses: none"
+    times, sent = np.array([t for t, _ in listed]), np.array([s for _, s in listed])
     index = np.clip(np.searchsorted(table.t, times), 0, len(table.t) - 1)
-    found = np.abs(table.t[index] - np.asarray(times)) < 0.001
+    found = np.abs(table.t[index] - times) < 0.001
     late = found & (table.latency_s[index] > 0.003)
-    return (
+    in_time = found & ~late
+    out = (
         f"the daemon's own misses ({len(times)} listed) in its recording: {int(np.sum(~found))} "
         f"not stepped, {int(np.sum(late))} stepped late (arrival to send > 3 ms), "
-        f"{int(np.sum(found & ~late))} answered in time by its clock (delayed before its "
-        "arrival or after its send)"
+        f"{int(np.sum(in_time))} answered in time by its clock"
+    )
+    arrived = table.extra.get(ARRIVED_KEY)
+    if arrived is None or not np.any(in_time):
+        return out
+    to_loop = (arrived[index] - sent)[in_time] * 1e3  # ms, sim's send -> daemon's callback
+    to_reply = to_loop + table.latency_s[index][in_time] * 1e3  # ms, sim's send -> reply sent
+    return out + (
+        f"; of those, sim's send to the daemon's arrival p50 {np.median(to_loop):.2f} ms, "
+        f"max {to_loop.max():.2f} ms ({int(np.sum(to_loop > 1.0))} over 1 ms: late reaching "
+        f"the loop); sim's send to the reply's send p50 {np.median(to_reply):.2f} ms "
+        f"({int(np.sum(to_reply < 3.0))} under 3 ms: the reply was late on its way back)"
     )
 
 
@@ -332,7 +348,7 @@ def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> 
     else:
         print(_daemon_view(table))
         if not args.lockstep:
-            print(_own_misses(table, daemon["own_missed_at_s"]))
+            print(_own_misses(table, daemon))
     print(f"sim (echo):   {echo_sum}")
     print(f"sim (daemon): {daemon_sum}")
     if args.replay:

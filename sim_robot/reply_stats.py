@@ -98,6 +98,7 @@ class _Arm:
     t: float = math.nan  # robot time of the newest feedback (s)
     prev_t: float = math.nan
     own_missed_at: list[float] = field(default_factory=list)
+    own_missed_sent: list[float] = field(default_factory=list)  # their send times (monotonic)
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
 
     def count_miss(self) -> None:
@@ -108,6 +109,7 @@ class _Arm:
         own = not (self.prev_short or self.prev_early)
         if own and len(self.own_missed_at) < OWN_MISSES_LISTED:
             self.own_missed_at.append(self.prev_t)
+            self.own_missed_sent.append(self.prev_sent)
 
 
 class ReplyStats:
@@ -147,8 +149,8 @@ class ReplyStats:
 
     def summary(self) -> dict[str, Any]:
         """``{"arms": {name: {"cycles", "replies", "missed_replies", "missed_after_short_gap",
-        "missed_before_first_reply", "own_missed_at_s", "reply_latency_us": {"p50", "p99",
-        "p999", "max", "mean"}}}}``.
+        "missed_before_first_reply", "own_missed_at_s", "own_missed_sent_s",
+        "reply_latency_us": {"p50", "p99", "p999", "max", "mean"}}}}``.
         ``cycles`` counts the feedbacks whose fate is known: a last one still unanswered when
         the run ended is not counted.
 
@@ -159,11 +161,14 @@ class ReplyStats:
         come back on the arm's channel: a sensor that admits a robot only after a few
         plausible feedbacks (the daemon: 3) leaves the first of them unanswered.
         ``own_missed_at_s``: the robot times (s) of the other misses, the sensor's own (the
-        first ``OWN_MISSES_LISTED``), to find them in the sensor's own records."""
+        first ``OWN_MISSES_LISTED``), to find them in the sensor's own records;
+        ``own_missed_sent_s``: the times they were sent (s, CLOCK_MONOTONIC, the clock of every
+        process on this machine), to tell a late arrival at the sensor from a late reply."""
         out: dict[str, Any] = {}
         for name, arm in zip(self.names, self._arms, strict=True):
             # The previous feedback, still unanswered, is settled as the next send would.
-            a = replace(arm, own_missed_at=list(arm.own_missed_at))
+            own_at, own_sent = list(arm.own_missed_at), list(arm.own_missed_sent)
+            a = replace(arm, own_missed_at=own_at, own_missed_sent=own_sent)
             if not a.prev_answered:
                 a.count_miss()
             cycles = a.cycles - (0 if a.answered else 1)
@@ -181,6 +186,7 @@ class ReplyStats:
                 "own_missed_at_s": [
                     None if math.isnan(t) else round(t, 4) for t in a.own_missed_at
                 ],
+                "own_missed_sent_s": [round(t, 6) for t in a.own_missed_sent],
                 "reply_latency_us": {
                     "p50": us(h.percentile(50.0)),
                     "p99": us(h.percentile(99.0)),

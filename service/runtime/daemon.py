@@ -71,8 +71,11 @@ class SteppedCycle:
     objects: dict[str, StepRecord]  # a cooperative cell's held object, as of this step
     latency: float  # s, from the first arm's arrival to the last target's send
     received: float  # perf_counter() when the step began
+    # per arm, perf_counter() at its feedback's arrival (CLOCK_MONOTONIC, the robot sim's clock)
+    arrived: dict[str, float | None]
 
 
+ARRIVED_KEY = "arrived_mono_s"  # a cycle record's extra: when its feedback arrived (monotonic)
 ADMIT_AFTER = 3  # plausible robot feedbacks in a row before the daemon believes a session
 
 
@@ -267,15 +270,17 @@ class Daemon:
         self._robot_t = max(step.record.t for step in steps.values())
         for name, step in steps.items():
             self.links[name].send(step.target)
-        arrivals = [a for a in (link.arrival_time() for link in self.links.values()) if a]
+        arrived = {name: link.arrival_time() for name, link in self.links.items()}
+        arrivals = [a for a in arrived.values() if a]
         latency = time.perf_counter() - min(arrivals, default=received)
         self._spin.saw(max(arrivals, default=received))
-        return SteppedCycle(steps, self.cell.object_records(), latency, received)
+        return SteppedCycle(steps, self.cell.object_records(), latency, received, arrived)
 
     def _record_cycle(self, recorder: Recorder, cycle: SteppedCycle) -> None:
         records = {name: step.record for name, step in cycle.steps.items()}
         for name, record in (records | cycle.objects).items():
-            recorder.write_cycle(_record(name, record, cycle.latency))
+            arrived = cycle.arrived.get(name)  # None for a held object
+            recorder.write_cycle(_record(name, record, cycle.latency, arrived))
             for listener in self.listeners:
                 listener(name, record)
         self._record_transitions(recorder)
@@ -378,7 +383,10 @@ def make_links(config: ExperimentConfig, transport: str, port: int | None) -> di
     return links
 
 
-def _record(arm: str, out: StepRecord, latency: float) -> CycleRecord:
+def _record(arm: str, out: StepRecord, latency: float, arrived: float | None) -> CycleRecord:
+    """An arm's record also holds ``arrived_mono_s``: the monotonic time its feedback arrived,
+    to put its cycle beside the robot's own clock (the sim's reply statistics)."""
+    extra = out.extra if arrived is None else {**out.extra, ARRIVED_KEY: arrived}
     return CycleRecord(
         t=out.t,
         arm=arm,
@@ -394,7 +402,7 @@ def _record(arm: str, out: StepRecord, latency: float) -> CycleRecord:
         x_f=out.x_f.tolist(),
         outer=out.outer,
         latency_s=latency,
-        extra=out.extra,
+        extra=extra,
     )
 
 

@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -118,6 +119,11 @@ def test_demo_exp1_fast_stays_near_what_we_measure(
     table = recording.cycles["rob1"]
     track = table.state == "track"
     assert 59.0 < float(np.ptp(table.t[track])) < 61.0  # one full circle was tracked
+    # each cycle's arrival on this machine's monotonic clock (the sim's clock too): in order,
+    # and in the past
+    arrived = table.extra["arrived_mono_s"]
+    assert np.all(np.isfinite(arrived)) and np.all(np.diff(arrived) > 0.0)
+    assert arrived[0] > 0.0 and arrived[-1] < time.monotonic()
 
 
 @pytest.mark.timeout(600)

@@ -27,6 +27,7 @@ KEYS = {
     "missed_after_short_gap",
     "missed_before_first_reply",
     "own_missed_at_s",
+    "own_missed_sent_s",
     "reply_latency_us",
 }
 
@@ -44,6 +45,7 @@ def _read(path: Path) -> dict[str, Any]:
     assert 0 <= arm["missed_before_first_reply"] <= arm["missed_replies"]
     own = arm["missed_replies"] - arm["missed_before_first_reply"] - arm["missed_after_short_gap"]
     assert len(arm["own_missed_at_s"]) == own  # a short run lists them all
+    assert len(arm["own_missed_sent_s"]) == own
     return dict(arm)
 
 

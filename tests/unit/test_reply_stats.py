@@ -93,7 +93,7 @@ def test_misses_before_the_sensor_first_answered_are_counted_apart() -> None:
     assert unanswered.summary()["arms"]["rob1"]["missed_before_first_reply"] == 2
 
 
-def test_the_sensor_s_own_misses_are_listed_by_robot_time() -> None:
+def test_the_sensor_s_own_misses_are_listed_by_robot_time_and_send_time() -> None:
     """To be found in the sensor's own records: neither the early nor the short-gap ones."""
     stats = ReplyStats(["rob1"], CYCLE)
     for k in range(8):
@@ -103,6 +103,7 @@ def test_the_sensor_s_own_misses_are_listed_by_robot_time() -> None:
     stats.sent(0, 8 * CYCLE, 10.0 + 8 * CYCLE)
     arm = stats.summary()["arms"]["rob1"]
     assert arm["missed_replies"] == 3 and arm["own_missed_at_s"] == [10.012, 10.02]
+    assert arm["own_missed_sent_s"] == [0.012, 0.02]  # the monotonic times they left at
 
 
 def test_arms_are_independent_and_empty_arms_have_no_latency() -> None:
