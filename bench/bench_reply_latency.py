@@ -239,11 +239,13 @@ def _own_misses(table: CycleTable, arm: dict[str, Any]) -> str:
         return out
     to_loop = (arrived[index] - sent)[in_time] * 1e3  # ms, sim's send -> daemon's callback
     to_reply = to_loop + table.latency_s[index][in_time] * 1e3  # ms, sim's send -> reply sent
+    late_in = to_loop > 1.0
+    late_back = ~late_in & (to_reply < 3.0)
     return out + (
-        f"; of those, sim's send to the daemon's arrival p50 {np.median(to_loop):.2f} ms, "
-        f"max {to_loop.max():.2f} ms ({int(np.sum(to_loop > 1.0))} over 1 ms: late reaching "
-        f"the loop); sim's send to the reply's send p50 {np.median(to_reply):.2f} ms "
-        f"({int(np.sum(to_reply < 3.0))} under 3 ms: the reply was late on its way back)"
+        f"; of those, from the sim's send to the daemon's arrival p50 {np.median(to_loop):.2f}"
+        f" ms, max {to_loop.max():.2f} ms: {int(np.sum(late_in))} reached the loop over 1 ms"
+        f" after the send, {int(np.sum(late_back))} others were answered within 3 ms of it"
+        " (their replies were late on the way back)"
     )
 
 
