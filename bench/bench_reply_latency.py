@@ -183,6 +183,31 @@ def _ratio_of(summary: str, baseline: str) -> float:
     return float("nan") if speed is None or not base else speed / base
 
 
+def _cpu_times() -> dict[str, tuple[int, int]]:
+    """Per CPU, (steal, all) jiffies from /proc/stat; empty where there is none."""
+    try:
+        lines = Path("/proc/stat").read_text().splitlines()
+    except OSError:
+        return {}
+    out = {}
+    for line in lines:
+        name, *fields = line.split()
+        if name.startswith("cpu") and name != "cpu" and len(fields) >= 8:
+            values = [int(v) for v in fields[:8]]  # user nice system idle iowait irq softirq steal
+            out[name] = (values[7], sum(values))
+    return out
+
+
+def _steal(before: dict[str, tuple[int, int]], after: dict[str, tuple[int, int]]) -> str:
+    """Each CPU's share of time stolen by the hypervisor between two samples."""
+    shares = []
+    for cpu, (steal, total) in after.items():
+        steal0, total0 = before.get(cpu, (steal, total))
+        span = total - total0
+        shares.append(f"{cpu} {100.0 * (steal - steal0) / span:.1f} %" if span else f"{cpu} ?")
+    return ", ".join(shares) or "not reported"
+
+
 def _wall_per_cycle(name: str, summary: str, arm: dict[str, Any]) -> str:
     """Lockstep: where a cycle's wall time went, by the sim's clock. `busy` is the sim's own
     step and send; the reply's mean latency is the sensor's part; the rest is the sim seeing
@@ -305,18 +330,23 @@ def _parser() -> argparse.ArgumentParser:
 def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> dict[str, float]:
     """Echo, daemon (and replay): their figures printed; the round's ratios returned."""
     out.mkdir(parents=True, exist_ok=True)
+    before = _cpu_times()
     echo_sum = run_echo(
         args.config, args.duration, out / "echo.json", args.lockstep, args.pin, None,
         args.echo_polls,
     )  # fmt: skip
+    between = _cpu_times()
     daemon_sum = run_daemon(
         args.config, args.duration, out / "daemon.json", args.rate, out / "daemon",
         args.lockstep, realtime,
     )  # fmt: skip
+    after = _cpu_times()
     echo = json.loads((out / "echo.json").read_text())["arms"]["rob1"]
     daemon = json.loads((out / "daemon.json").read_text())["arms"]["rob1"]
     _print("echo", echo)
     _print("daemon", daemon)
+    print(f"steal time (the hypervisor ran another guest): echo's run {_steal(before, between)}")
+    print(f"                                               daemon's run {_steal(between, after)}")
     ratios, found = [], {}
     for label, key in ROWS:
         e, d = echo["reply_latency_us"][key], daemon["reply_latency_us"][key]
