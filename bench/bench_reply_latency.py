@@ -54,7 +54,7 @@ from forceplan.adapters.egm.axes import to_abb_axes
 from forceplan.service.analysis.telemetry import CycleTable, read_recording
 from forceplan.service.config import load_experiment
 from forceplan.service.processes import drain_into
-from forceplan.service.runtime.daemon import ARRIVED_KEY
+from forceplan.service.runtime.daemon import ARRIVED_KEY, KERNEL_ARRIVED_KEY
 from tests.harness import EgmProbe, spawn_sim
 from tests.integration.processes import running_cell
 
@@ -266,11 +266,23 @@ def _own_misses(table: CycleTable, arm: dict[str, Any]) -> str:
     to_reply = to_loop + table.latency_s[index][in_time] * 1e3  # ms, sim's send -> reply sent
     late_in = to_loop > 1.0
     late_back = ~late_in & (to_reply < 3.0)
-    return out + (
+    out += (
         f"; of those, from the sim's send to the daemon's arrival p50 {np.median(to_loop):.2f}"
         f" ms, max {to_loop.max():.2f} ms: {int(np.sum(late_in))} reached the loop over 1 ms"
         f" after the send, {int(np.sum(late_back))} others were answered within 3 ms of it"
         " (their replies were late on the way back)"
+    )
+    kernel = table.extra.get(KERNEL_ARRIVED_KEY)
+    if kernel is None or not np.any(late_in):
+        return out
+    rows = index[in_time][late_in]
+    to_socket = (kernel[rows] - sent[in_time][late_in]) * 1e3  # ms, sim's send -> the socket
+    wake = (arrived[rows] - kernel[rows]) * 1e3  # ms, the socket -> the loop's callback
+    return out + (
+        f". Of the late ones, by the kernel's stamp at the daemon's socket: the sim's send to"
+        f" the socket p50 {np.median(to_socket):.2f} ms ({int(np.sum(to_socket > 1.0))} over"
+        f" 1 ms: the datagram left or crossed late), the socket to the loop p50"
+        f" {np.median(wake):.2f} ms ({int(np.sum(wake > 1.0))} over 1 ms: the loop woke late)"
     )
 
 

@@ -19,9 +19,12 @@ Example (service side)::
 from __future__ import annotations
 
 import asyncio
+import errno
+import fcntl
 import logging
 import os
 import socket
+import struct
 import time
 from collections import deque
 from collections.abc import Callable
@@ -54,6 +57,32 @@ _Session = TypeVar("_Session", SensorSession, RobotSession)
 # the loop is busy: ask for 1 MiB (Linux caps it at net.core.rmem_max and reports what it gave).
 RECEIVE_BUFFER_BYTES = 1 << 20
 EVENT_QUEUE = 256  # session events kept for the owner; older ones are dropped and counted
+
+
+_SIOCGSTAMPNS = 0x8907  # Linux: the kernel's receive time of the socket's last datagram
+_TIMESPEC = struct.Struct("qq")  # struct timespec on 64-bit Linux
+_TIMESPEC_BUFFER = bytes(_TIMESPEC.size)
+
+
+def enable_kernel_stamps(fd: int) -> bool:
+    """Have the kernel stamp each datagram `fd` receives (the first SIOCGSTAMPNS does);
+    False where the OS has no such call."""
+    try:
+        fcntl.ioctl(fd, _SIOCGSTAMPNS, _TIMESPEC_BUFFER)
+    except OSError as exc:
+        return exc.errno == errno.ENOENT  # enabled: no datagram stamped yet
+    return True
+
+
+def kernel_receive_time(fd: int) -> float | None:
+    """When the datagram last read from `fd` reached its socket, by the kernel's stamp, on
+    the monotonic clock (s); None when there is no stamp. One syscall, about 2 µs."""
+    try:
+        stamp: bytes = fcntl.ioctl(fd, _SIOCGSTAMPNS, _TIMESPEC_BUFFER)
+    except OSError:
+        return None
+    sec, nsec = _TIMESPEC.unpack(stamp)
+    return float(sec + nsec * 1e-9 + (time.monotonic() - time.time()))
 
 
 def kernel_drops(sock: socket.socket) -> int | None:
@@ -123,6 +152,7 @@ class _Endpoint(AsyncClosing, Generic[_Session]):
         """Errors reported by the socket (error_received)."""
         self.receive_buffer = 0
         """The socket's receive buffer, bytes, as the kernel granted it."""
+        self._stamp_fd: int | None = None  # the socket, where the kernel stamps datagrams
 
     async def _bind(self, local_addr: tuple[str, int]) -> None:
         transport, _ = await self._loop.create_datagram_endpoint(
@@ -133,6 +163,7 @@ class _Endpoint(AsyncClosing, Generic[_Session]):
         if sock is not None:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
             self.receive_buffer = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+            self._stamp_fd = sock.fileno() if enable_kernel_stamps(sock.fileno()) else None
 
     @property
     def drops(self) -> dict[str, int]:
@@ -244,6 +275,10 @@ class EgmSensorEndpoint(_Endpoint[SensorSession]):
         self.latest_arrival_perf: float | None = None
         """`time.perf_counter()` when the newest feedback arrived (the loop's clock may
         have only millisecond resolution, too coarse to time a control step)."""
+        self.latest_kernel_arrival: float | None = None
+        """When the newest feedback reached the socket, by the kernel's stamp, on the same
+        monotonic clock (None where the OS does not stamp): before it, the wire and the
+        robot; after it, the loop's own wake-up."""
         self._timer: asyncio.TimerHandle | None = None
         self._timer_at = 0.0  # loop time the pending timer fires at
         self.events: deque[EgmEvent] = deque(maxlen=EVENT_QUEUE)
@@ -289,6 +324,8 @@ class EgmSensorEndpoint(_Endpoint[SensorSession]):
             if isinstance(ev, FeedbackReceived):
                 self.latest = ev
                 self.latest_arrival_perf = time.perf_counter()
+                fd = self._stamp_fd
+                self.latest_kernel_arrival = None if fd is None else kernel_receive_time(fd)
                 self._publish()
             elif isinstance(ev, SessionStarted | SessionLost | SequenceGap | Dropped):
                 if isinstance(ev, Dropped) and ev.reason not in _REPORTED_DROPS:

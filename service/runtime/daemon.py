@@ -32,7 +32,13 @@ from forceplan.service.core.supervisor import State
 from forceplan.service.runtime.arrival_stepper import ArrivalStepper
 from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
-from forceplan.service.runtime.links import LinkSettings, RobotLink, make_link, newest_arrival
+from forceplan.service.runtime.links import (
+    KernelStampedLink,
+    LinkSettings,
+    RobotLink,
+    make_link,
+    newest_arrival,
+)
 from forceplan.service.runtime.load_results import event_detail, write_tool_toml
 from forceplan.service.runtime.lockstep_spin import LockstepSpin
 from forceplan.service.runtime.progress import ProgressLines
@@ -73,9 +79,11 @@ class SteppedCycle:
     received: float  # perf_counter() when the step began
     # per arm, perf_counter() at its feedback's arrival (CLOCK_MONOTONIC, the robot sim's clock)
     arrived: dict[str, float | None]
+    kernel_arrived: dict[str, float | None]  # per arm, the kernel's stamp of it, same clock
 
 
 ARRIVED_KEY = "arrived_mono_s"  # a cycle record's extra: when its feedback arrived (monotonic)
+KERNEL_ARRIVED_KEY = "kernel_arrived_mono_s"  # and when it reached the socket (kernel's stamp)
 ADMIT_AFTER = 3  # plausible robot feedbacks in a row before the daemon believes a session
 
 
@@ -88,6 +96,9 @@ class Daemon:
         self.options = options
         self.transport = options.transport or config.controller.transport
         self.links = make_links(config, self.transport, options.port)
+        self._stamped = {
+            name: link for name, link in self.links.items() if isinstance(link, KernelStampedLink)
+        }
         self.forces = {
             arm: NetFtForce(source) for arm, source in config.controller.force_sources.items()
         }
@@ -274,13 +285,15 @@ class Daemon:
         arrivals = [a for a in arrived.values() if a]
         latency = time.perf_counter() - min(arrivals, default=received)
         self._spin.saw(max(arrivals, default=received))
-        return SteppedCycle(steps, self.cell.object_records(), latency, received, arrived)
+        kernel = {name: link.kernel_arrival_time() for name, link in self._stamped.items()}
+        objects = self.cell.object_records()
+        return SteppedCycle(steps, objects, latency, received, arrived, kernel)
 
     def _record_cycle(self, recorder: Recorder, cycle: SteppedCycle) -> None:
         records = {name: step.record for name, step in cycle.steps.items()}
         for name, record in (records | cycle.objects).items():
-            arrived = cycle.arrived.get(name)  # None for a held object
-            recorder.write_cycle(_record(name, record, cycle.latency, arrived))
+            arrived = (cycle.arrived.get(name), cycle.kernel_arrived.get(name))  # object: None
+            recorder.write_cycle(_record(name, record, cycle.latency, *arrived))
             for listener in self.listeners:
                 listener(name, record)
         self._record_transitions(recorder)
@@ -383,10 +396,17 @@ def make_links(config: ExperimentConfig, transport: str, port: int | None) -> di
     return links
 
 
-def _record(arm: str, out: StepRecord, latency: float, arrived: float | None) -> CycleRecord:
-    """An arm's record also holds ``arrived_mono_s``: the monotonic time its feedback arrived,
-    to put its cycle beside the robot's own clock (the sim's reply statistics)."""
-    extra = out.extra if arrived is None else {**out.extra, ARRIVED_KEY: arrived}
+def _record(
+    arm: str, out: StepRecord, latency: float, arrived: float | None, kernel: float | None
+) -> CycleRecord:
+    """An arm's record also holds ``arrived_mono_s``, the monotonic time its feedback reached
+    the loop, and where the OS stamps it ``kernel_arrived_mono_s``, when it reached the
+    socket: to put the cycle beside the robot's own clock (the sim's reply statistics)."""
+    extra = out.extra
+    if arrived is not None:
+        extra = {**extra, ARRIVED_KEY: arrived}
+        if kernel is not None:
+            extra[KERNEL_ARRIVED_KEY] = kernel
     return CycleRecord(
         t=out.t,
         arm=arm,

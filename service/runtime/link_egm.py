@@ -159,6 +159,9 @@ class EgmLink:
     def arrival_time(self) -> float | None:
         return None if self._endpoint is None else self._endpoint.latest_arrival_perf
 
+    def kernel_arrival_time(self) -> float | None:
+        return None if self._endpoint is None else self._endpoint.latest_kernel_arrival
+
 
 def _where(addr: Address) -> str:
     return f"{addr[0]}:{addr[1]}"

@@ -86,6 +86,16 @@ class HookedLink(Protocol):
         ...
 
 
+@runtime_checkable
+class KernelStampedLink(Protocol):
+    """A link that knows when its newest state reached the socket, by the kernel (EGM)."""
+
+    def kernel_arrival_time(self) -> float | None:
+        """The kernel's receive time of the newest returned state, on `arrival_time`'s clock
+        (CLOCK_MONOTONIC); None where the OS does not stamp."""
+        ...
+
+
 def newest_arrival(links: Iterable[RobotLink]) -> float | None:
     """The latest of the links' arrival times (None before any arrival)."""
     return max((a for a in (link.arrival_time() for link in links) if a is not None), default=None)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import time
 from typing import Any
 
 import numpy as np
@@ -166,3 +167,25 @@ def test_runs_on_uvloop() -> None:
                 assert await robot.next_command(timeout=1.0) is not None
 
     uvloop.run(main())
+
+
+async def test_each_feedback_carries_the_kernel_s_receive_time_on_the_monotonic_clock() -> None:
+    """The kernel stamps the datagram when it reaches the socket: before the loop reads it,
+    after the robot sent it, on the clock of `time.monotonic()` (the sim's)."""
+    async with await EgmSensorEndpoint.open("127.0.0.1", 0) as sensor:
+        host, port = sensor.local_address[:2]
+        async with await EgmRobotEndpoint.open((host, port), local_host="127.0.0.1") as robot:
+            for k in range(5):
+                sent = time.monotonic()
+                feedback = robot.session.build_feedback(
+                    sent,
+                    joints=np.full(6, 0.01 * k),
+                    tcp_position=[0.5, 0.0, 1.0],
+                    tcp_quaternion=Q,
+                )
+                robot.send_feedback(feedback)
+                assert await sensor.next_feedback(timeout=1.0) is not None
+                stamp, read = sensor.latest_kernel_arrival, sensor.latest_arrival_perf
+                assert stamp is not None and read is not None
+                assert sent - 1e-3 <= stamp <= read + 1e-3  # the clocks' conversion: µs
+                assert read - stamp < 0.5
