@@ -159,7 +159,8 @@ class Daemon:
             with Recorder(self.recording_path, meta=self._meta()) as recorder, self._remote(loop):
                 self._recorder = recorder
                 realtime = RealtimeOptions.from_environ(os.environ)
-                prepare(realtime)  # GC frozen, RT if granted
+                writer = [] if recorder.writer_pid is None else [recorder.writer_pid]
+                prepare(realtime, others=writer)  # GC frozen, RT if granted
                 self._collector = Collector(realtime.freeze_gc, time.monotonic())
                 self._spin = LockstepSpin("off" if realtime.busy_poll else realtime.lockstep_spin)
                 spinner = asyncio.create_task(busy_poll()) if realtime.busy_poll else None

@@ -35,8 +35,9 @@ import logging
 import os
 import resource
 import sys
+import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Final
 
@@ -150,10 +151,13 @@ def _cpus(text: str) -> frozenset[int] | None:
     return frozenset(out)
 
 
-def prepare(options: RealtimeOptions) -> list[str]:
+def prepare(options: RealtimeOptions, others: Iterable[int] = ()) -> list[str]:
     """Apply ``options`` to this process and the calling thread; one line per step, each
-    also logged (what was done, or why it was skipped)."""
+    also logged (what was done, or why it was skipped). With ``FORCEPLAN_RT_CPUS``, this
+    process's other threads and the child processes ``others`` (the recording writer) move
+    off the loop's CPUs onto the rest, so they never preempt it."""
     lines: list[str] = []
+    allowed = _affinity()
     if options.freeze_gc:
         lines.append(_freeze_gc())
     if options.switch_interval_s is not None:
@@ -161,6 +165,8 @@ def prepare(options: RealtimeOptions) -> list[str]:
         lines.append(f"GIL switch interval {options.switch_interval_s * 1e6:.0f} us")
     if options.cpus is not None:
         lines.append(_pin(options.cpus))
+        if allowed is not None:
+            lines.append(_keep_off(options.cpus, allowed, others))
     if options.lock_memory:
         lines.append(_lock_memory())
     if options.fifo_priority is not None:
@@ -233,6 +239,28 @@ def _pin(cpus: frozenset[int]) -> str:
     except OSError as exc:
         return f"CPU affinity {sorted(cpus)}: not permitted ({exc.strerror}), skipped"
     return f"CPU affinity: loop thread on CPUs {sorted(os.sched_getaffinity(0))}"
+
+
+def _affinity() -> set[int] | None:
+    return os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+
+
+def _keep_off(loop_cpus: frozenset[int], allowed: set[int], others: Iterable[int]) -> str:
+    """Our other work (this process's other threads, child processes) onto the CPUs the loop
+    does not use, out of those this process was given."""
+    rest = allowed - loop_cpus
+    if not rest or _affinity() == allowed:  # no CPU left over, or the loop was not pinned
+        return "other threads and the writer: no CPU left besides the loop's, left as they are"
+    loop_thread = threading.get_native_id()
+    threads = [int(tid) for tid in os.listdir("/proc/self/task") if int(tid) != loop_thread]
+    moved = 0
+    for pid in [*threads, *others]:
+        try:
+            os.sched_setaffinity(pid, rest)
+            moved += 1
+        except OSError:  # gone meanwhile, or not ours to move: it keeps its CPUs
+            continue
+    return f"{moved} other threads and processes moved to CPUs {sorted(rest)}, off the loop's"
 
 
 def _lock_memory() -> str:

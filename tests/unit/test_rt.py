@@ -176,3 +176,46 @@ def test_busy_poll_keeps_the_loop_awake_and_its_timers_running() -> None:
     assert idle_fired and busy_fired
     assert idle < 0.05  # a sleeping loop costs nothing
     assert busy > 0.1 and busy > 4 * idle  # a polling one spends the core (even when shared)
+
+
+KEEP_OFF_PROBE = """
+import json, os, subprocess, sys, threading, time
+from forceplan.service.runtime.rt import RealtimeOptions, prepare
+stop = threading.Event()
+worker = threading.Thread(target=stop.wait, daemon=True)
+worker.start()
+child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+lines = prepare(RealtimeOptions.from_environ(os.environ), others=[child.pid])
+got = {
+    "lines": lines,
+    "loop": sorted(os.sched_getaffinity(0)),
+    "thread": sorted(os.sched_getaffinity(worker.native_id)),
+    "child": sorted(os.sched_getaffinity(child.pid)),
+}
+child.kill()
+print(json.dumps(got))
+"""
+
+
+def test_the_loop_s_cpus_are_left_to_the_loop() -> None:
+    """With the loop pinned, this process's other threads and its writer process move to the
+    other CPUs (with one CPU only, nothing is left to move them to: they stay)."""
+    allowed = sorted(os.sched_getaffinity(0))
+    loop_cpu = allowed[-1]
+    out = subprocess.run(
+        [sys.executable, "-c", KEEP_OFF_PROBE],
+        env={**os.environ, "PYTHONPATH": str(REPO), "FORCEPLAN_RT_CPUS": str(loop_cpu)},
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    got = json.loads(out.stdout)
+    assert got["loop"] == [loop_cpu]
+    rest = [cpu for cpu in allowed if cpu != loop_cpu]
+    if rest:
+        assert got["thread"] == rest and got["child"] == rest
+        assert any("off the loop's" in line for line in got["lines"]), got["lines"]
+    else:
+        assert got["thread"] == allowed and got["child"] == allowed
+        assert any("no CPU left" in line for line in got["lines"]), got["lines"]
