@@ -286,6 +286,22 @@ def _own_misses(table: CycleTable, arm: dict[str, Any]) -> str:
     )
 
 
+def _daemon_segments(table: CycleTable) -> str:
+    """The daemon's own part of each reply, by its recording's stamps: from the kernel's
+    receipt at the socket to the loop (uvloop's read, the decode), and from there to the
+    send (the step, the encode, the send)."""
+    kernel, arrived = table.extra.get(KERNEL_ARRIVED_KEY), table.extra.get(ARRIVED_KEY)
+    if kernel is None or arrived is None:
+        return "daemon's segments: no kernel stamps in its recording"
+    to_loop, to_send = (arrived - kernel) * 1e6, table.latency_s * 1e6
+    parts = []
+    for name, values in (("socket -> loop", to_loop), ("loop -> send", to_send),
+                         ("socket -> send", to_loop + to_send)):  # fmt: skip
+        p50, p99, p999 = np.percentile(values, [50, 99, 99.9])
+        parts.append(f"{name} p50 {p50:.0f} p99 {p99:.0f} p99.9 {p999:.0f} max {values.max():.0f}")
+    return "daemon's segments (us): " + "; ".join(parts)
+
+
 def _daemon_view(table: CycleTable) -> str:
     """The daemon's own count of robot cycles it did not step (from its recording)."""
     steps = np.round(np.diff(table.t) / 0.004).astype(int)
@@ -391,6 +407,7 @@ def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> 
         print(table)
     else:
         print(_daemon_view(table))
+        print(_daemon_segments(table))
         if not args.lockstep:
             print(_own_misses(table, daemon))
     print(f"sim (echo):   {echo_sum}")

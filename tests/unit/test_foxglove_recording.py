@@ -238,3 +238,21 @@ def test_every_segment_opens_with_the_urdf(tmp_path: Path) -> None:
         assert len(messages["/robot_description"]) == 1 and "/tf" in channels, segment
         with open(segment, "rb") as f:
             assert [a.name for a in make_reader(f).iter_attachments()] == ["cell.urdf"]
+
+
+def test_the_hand_built_json_is_what_json_dumps_writes(tmp_path: Path) -> None:
+    """/tf and the arrows are built from pre-encoded fragments: each message must be the very
+    bytes json.dumps gives for its values (compact, in order, floats as repr, no NaN), with
+    at most 7 decimals (positions to the µm, quaternions to 1e-7)."""
+    path = tmp_path / "run.mcap"
+    _write(path, EXP1, 2.0)
+    _, messages = _messages(path)
+    for topic in ("/tf", "/rob1/force", "/rob1/path"):
+        assert messages[topic], topic
+        for _t, data in messages[topic]:
+            value = json.loads(data)
+            assert json.dumps(value, separators=(",", ":"), allow_nan=False).encode() == data
+    for _t, data in messages["/tf"]:
+        for tf in json.loads(data)["transforms"]:
+            for number in [*tf["translation"].values(), *tf["rotation"].values()]:
+                assert round(number, 7) == number
