@@ -299,7 +299,12 @@ def _daemon_segments(table: CycleTable) -> str:
                          ("socket -> send", to_loop + to_send)):  # fmt: skip
         p50, p99, p999 = np.percentile(values, [50, 99, 99.9])
         parts.append(f"{name} p50 {p50:.0f} p99 {p99:.0f} p99.9 {p999:.0f} max {values.max():.0f}")
-    return "daemon's segments (us): " + "; ".join(parts)
+    # The machine's own drift: the same step, second by second (a VM's speed wanders).
+    second = np.floor(table.t).astype(int)
+    medians = [np.median(to_send[second == s]) for s in np.unique(second)]
+    p5, p50, p95 = np.percentile(medians, [5, 50, 95])
+    drift = f"loop -> send median per second p5 {p5:.0f} p50 {p50:.0f} p95 {p95:.0f}"
+    return "daemon's segments (us): " + "; ".join([*parts, drift])
 
 
 def _daemon_view(table: CycleTable) -> str:
