@@ -301,9 +301,16 @@ def _daemon_segments(table: CycleTable) -> str:
         parts.append(f"{name} p50 {p50:.0f} p99 {p99:.0f} p99.9 {p999:.0f} max {values.max():.0f}")
     # The machine's own drift: the same step, second by second (a VM's speed wanders).
     second = np.floor(table.t).astype(int)
-    medians = [np.median(to_send[second == s]) for s in np.unique(second)]
+    seconds = np.unique(second)
+    medians = np.array([np.median(to_send[second == s]) for s in seconds])
     p5, p50, p95 = np.percentile(medians, [5, 50, 95])
-    drift = f"loop -> send median per second p5 {p5:.0f} p50 {p50:.0f} p95 {p95:.0f}"
+    slowest = seconds[medians > np.percentile(medians, 90)]
+    tail = second[to_send > np.percentile(to_send, 99)]
+    drift = (
+        f"loop -> send median per second p5 {p5:.0f} p50 {p50:.0f} p95 {p95:.0f} (of the"
+        f" steps over its p99, {100 * np.isin(tail, slowest).mean():.0f} % in the slowest"
+        " tenth of the seconds)"
+    )
     return "daemon's segments (us): " + "; ".join([*parts, drift])
 
 
