@@ -96,9 +96,7 @@ class Daemon:
         self.options = options
         self.transport = options.transport or config.controller.transport
         self.links = make_links(config, self.transport, options.port)
-        self._stamped = {
-            name: link for name, link in self.links.items() if isinstance(link, KernelStampedLink)
-        }
+        self._stamped = _kernel_stamped(self.links)
         self.forces = {
             arm: NetFtForce(source) for arm, source in config.controller.force_sources.items()
         }
@@ -395,6 +393,11 @@ def make_links(config: ExperimentConfig, transport: str, port: int | None) -> di
         )
         links[arm.name] = make_link(transport, settings)
     return links
+
+
+def _kernel_stamped(links: dict[str, RobotLink]) -> dict[str, KernelStampedLink]:
+    """The links that know when a state reached the socket (EGM)."""
+    return {name: link for name, link in links.items() if isinstance(link, KernelStampedLink)}
 
 
 def _record(
