@@ -23,6 +23,8 @@ models are built and the links, the recorder and zenoh are up:
 
 Linux scheduling calls with pid 0 act on the calling thread only: threads started before
 ``prepare`` keep their scheduling; threads the loop's thread starts afterwards inherit it.
+The one exception is ``FORCEPLAN_RT_CPUS``: ``prepare`` moves the process's other threads,
+and the child processes it is given (the recording writer), off the loop's CPUs.
 """
 
 from __future__ import annotations
@@ -249,8 +251,10 @@ def _keep_off(loop_cpus: frozenset[int], allowed: set[int], others: Iterable[int
     """Our other work (this process's other threads, child processes) onto the CPUs the loop
     does not use, out of those this process was given."""
     rest = allowed - loop_cpus
-    if not rest or _affinity() == allowed:  # no CPU left over, or the loop was not pinned
-        return "other threads and the writer: no CPU left besides the loop's, left as they are"
+    if not rest:
+        return "no CPU left besides the loop's: other threads and the writer left as they are"
+    if _affinity() == allowed:
+        return "the loop was not pinned: other threads and the writer left as they are"
     loop_thread = threading.get_native_id()
     threads = [int(tid) for tid in os.listdir("/proc/self/task") if int(tid) != loop_thread]
     moved = 0
