@@ -103,9 +103,9 @@ def _frame_ids(parent: str, child: str) -> str:
 
 
 def _stamp(t: float) -> str:
-    ns = max(round(t * 1e9), 0)
-    sec, nsec = divmod(ns, 1_000_000_000)
-    return f'{{"sec":{sec},"nsec":{nsec}}}'
+    """`_time` as JSON."""
+    stamp = _time(t)
+    return f'{{"sec":{stamp["sec"]},"nsec":{stamp["nsec"]}}}'
 
 
 def _pose(position: FloatArray, rotation: FloatArray) -> dict[str, Any]:
