@@ -17,6 +17,7 @@ import time
 from collections import Counter
 from dataclasses import replace
 
+from forceplan.adapters.clocks import monotonic_minus_realtime_ns, realtime_to_monotonic
 from forceplan.adapters.egm import CommandReceived, Dropped, RobotSession, SensorCommand
 from forceplan.adapters.egm.axes import from_abb_axes, to_abb_axes
 from forceplan.sim_robot.arm import ArmFeedback
@@ -42,12 +43,13 @@ def _enable_timestamps(sock: socket.socket) -> bool:
     return True
 
 
-def _kernel_time(ancdata: list[tuple[int, int, bytes]]) -> float | None:
-    """The receive timestamp (CLOCK_REALTIME, s) in a datagram's ancillary data, or None."""
+def _kernel_time(ancdata: list[tuple[int, int, bytes]]) -> tuple[int, int] | None:
+    """The receive timestamp (CLOCK_REALTIME, s and ns) in a datagram's ancillary data, or
+    None."""
     for level, kind, data in ancdata:
         if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= 16:
             sec, nsec = _TIMESPEC.unpack_from(data)
-            return float(sec) + float(nsec) * 1e-9
+            return sec, nsec
     return None
 
 
@@ -101,7 +103,7 @@ class EgmUdpTransport:
         commands: list[Command | None] = [None] * n
         arrivals: list[tuple[int, float]] = []
         # kernel timestamps are CLOCK_REALTIME: move them onto the monotonic clock
-        to_monotonic = time.monotonic() - time.time()
+        to_monotonic = monotonic_minus_realtime_ns()
         for i, (s, session) in enumerate(zip(self.socks, self.sessions, strict=True)):
             for _ in range(_MAX_DRAIN):
                 try:
@@ -120,10 +122,19 @@ class EgmUdpTransport:
                         answered = True  # counted by the session; still a reply
                 if answered:
                     replied[i] = True
-                    arrivals.append((i, time.monotonic() if at is None else at + to_monotonic))
+                    arrivals.append(
+                        (
+                            i,
+                            time.monotonic()
+                            if at is None
+                            else realtime_to_monotonic(*at, to_monotonic),
+                        )
+                    )
         return Received(replied, commands, arrivals)
 
-    def _receive(self, arm: int, s: socket.socket) -> tuple[bytes, tuple[str, int], float | None]:
+    def _receive(
+        self, arm: int, s: socket.socket
+    ) -> tuple[bytes, tuple[str, int], tuple[int, int] | None]:
         """One datagram, its source and its kernel receive time (CLOCK_REALTIME) if known."""
         if not self.timestamps[arm]:
             data, addr = s.recvfrom(_MAX_DATAGRAM)

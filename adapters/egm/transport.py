@@ -31,6 +31,7 @@ from collections.abc import Callable
 from typing import Any, Generic, Self, TypeVar, Unpack
 
 from forceplan.adapters.aio import AsyncClosing
+from forceplan.adapters.clocks import realtime_to_monotonic
 from forceplan.adapters.egm.codec import EgmError
 from forceplan.adapters.egm.messages import RobotFeedback, SensorCommand
 from forceplan.adapters.egm.session import (
@@ -82,7 +83,7 @@ def kernel_receive_time(fd: int) -> float | None:
     except OSError:
         return None
     sec, nsec = _TIMESPEC.unpack(stamp)
-    return float(sec + nsec * 1e-9 + (time.monotonic() - time.time()))
+    return realtime_to_monotonic(sec, nsec)
 
 
 def kernel_drops(sock: socket.socket) -> int | None:
