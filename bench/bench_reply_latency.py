@@ -9,7 +9,8 @@ The sim (`forceplan sim ... --stats FILE`, its own process) measures, per cycle,
 sending its feedback to the arrival of the first reply (kernel receive timestamps), and the
 cycles with no reply before the next send: what any sensor-side program costs the robot. Of
 those, "after a short gap" are the ones whose next feedback the sim sent within half a cycle
-(the sim was late and caught up): the echo answers both of two such feedbacks, the daemon only
+of this one's send returning (the sim was late, sending or stepping, and caught up): the echo
+answers both of two such feedbacks, the daemon only
 the newer (EGM's rule), so these misses are the sim's lateness more than the sensor's.
 Run 1: a minimal EGM sensor loop in this process (blocking receive, raw protobuf, echoes the
 feedback joints). Run 2: `forceplan run CONFIG --rate R` (recording on). `--duration` is

@@ -86,6 +86,7 @@ class _Arm:
     replies: int = 0
     missed: int = 0
     sent: float = math.nan  # time the newest feedback was sent
+    handed_over: float = math.nan  # time its send returned: later if the sim was preempted
     answered: bool = True  # the newest feedback got its reply
     prev_sent: float = math.nan  # the one before: still open for replies sent before `sent`
     prev_answered: bool = True
@@ -120,16 +121,22 @@ class ReplyStats:
         self._arms = [_Arm() for _ in arms]
         self._short_s = cycle_s / 2.0
 
-    def sent(self, arm: int, now: float, robot_t: float = math.nan) -> None:
-        """Arm ``arm``'s feedback (of robot time ``robot_t``, s) left at ``now``. The one
-        before it is settled: answered, or missed if nothing arrived before this send."""
+    def sent(
+        self, arm: int, now: float, robot_t: float = math.nan, handed_over: float | None = None
+    ) -> None:
+        """Arm ``arm``'s feedback (of robot time ``robot_t``, s) left at ``now``, and its send
+        returned at ``handed_over`` (default ``now``). The one before it is settled: answered,
+        or missed if nothing arrived before this send. The gap before this send is counted from
+        the previous send's return: a sim preempted while it sent gave the sensor that much
+        less of the cycle, and the miss is the sim's."""
         a = self._arms[arm]
         if not a.prev_answered:
             a.count_miss()
-        short = now - a.sent < self._short_s  # False for the first (NaN)
+        short = now - a.handed_over < self._short_s  # False for the first (NaN)
         a.prev_sent, a.prev_answered, a.prev_short = a.sent, a.answered, short
         a.prev_early, a.prev_t = a.early, a.t
         a.sent, a.answered, a.early, a.t = now, False, not a.heard, robot_t
+        a.handed_over = now if handed_over is None else handed_over
         a.cycles += 1
 
     def arrived(self, arm: int, at: float) -> None:
@@ -155,7 +162,8 @@ class ReplyStats:
         the run ended is not counted.
 
         ``missed_after_short_gap``: of the missed, those whose next feedback the sim sent
-        within half a cycle (it was late itself, and caught up): a sensor that answers only the
+        within half a cycle of this one's send returning (it was late itself, sending or
+        stepping, and caught up): a sensor that answers only the
         newest feedback, as EGM's rule has it, cannot answer the first of two that arrive
         together. ``missed_before_first_reply``: of the missed, those sent before anything had
         come back on the arm's channel: a sensor that admits a robot only after a few

@@ -182,7 +182,8 @@ class _Io:
         for i in range(len(cell.arms)):
             sent = self.transport.send(i, cell.feedback(i), cell.t, utilization)
             if replies is not None:
-                replies.sent(i, time.monotonic() if sent is None else sent, cell.t)
+                done = time.monotonic()
+                replies.sent(i, done if sent is None else sent, cell.t, handed_over=done)
             self.pending[i] = None
             self.replied[i] = False
 

@@ -75,6 +75,22 @@ def test_misses_after_the_sim_caught_up_are_counted_apart() -> None:
     assert ReplyStats(["rob1"]).summary()["arms"]["rob1"]["missed_after_short_gap"] == 0
 
 
+def test_a_sim_preempted_while_it_sent_owns_the_miss() -> None:
+    """The sim stamped its send at 0.004 but its send returned only at 0.0078 (a busy
+    process took the core in between): the sensor had 0.2 ms before the next feedback, and
+    the miss counts as the sim's short gap, not as the sensor's own."""
+    stats = ReplyStats(["rob1"], CYCLE)
+    stats.sent(0, 0.000, handed_over=0.00002)
+    stats.arrived(0, 0.0005)
+    stats.sent(0, 0.004, handed_over=0.0078)
+    stats.sent(0, 0.0080, handed_over=0.00802)  # on schedule: the reply to 0.004 not yet in
+    stats.arrived(0, 0.0081)
+    stats.sent(0, 0.0120)
+    arm = stats.summary()["arms"]["rob1"]
+    assert arm["missed_replies"] == 1 and arm["missed_after_short_gap"] == 1
+    assert arm["own_missed_at_s"] == []
+
+
 def test_misses_before_the_sensor_first_answered_are_counted_apart() -> None:
     """A sensor that admits a robot after 3 feedbacks leaves the first 2 unanswered; a miss
     after its first reply is the loop's, whenever it comes."""
