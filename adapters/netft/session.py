@@ -104,7 +104,8 @@ class WrenchSample:
     (with ``ref_time``: on that clock, since the first take that saw it); ``lateness_s``: how
     far it was behind the box's clock when first taken (0 when not estimated).
     ``problem`` is None for a healthy sample, else a short reason ("stale: ...", "status
-    0x...", "frozen: ...", "delayed: ...").
+    0x...", "frozen: ...", "delayed: ..."). A sample is stale when its age, or its age with
+    its lateness (how old what it measured is), is over ``max_age_s``.
     """
 
     wrench: FloatArray
@@ -316,4 +317,7 @@ class NetFtSession:
             return f"frozen: ft_sequence {r.ft_sequence} repeated {self._repeats} records"
         if lateness > cfg.max_lateness_s:
             return f"delayed: samples {lateness * 1e3:.1f} ms late"
+        if age + lateness > cfg.max_age_s:  # fresh by its arrival, old by what it measured
+            old, late = (age + lateness) * 1e3, lateness * 1e3
+            return f"stale: newest sample {old:.1f} ms old ({late:.1f} ms late)"
         return None

@@ -72,14 +72,20 @@ def _time(t: float) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
+# Decimals kept in the viewer's JSON: 1 µm, and a quaternion to 1e-7 (both below what a
+# viewer can show); the dict builders and the hand-built fragments round alike.
+_M: Final = 6
+_Q: Final = 7
+
+
 def _xyz(v: Sequence[float] | FloatArray) -> dict[str, float]:
-    return {"x": round(float(v[0]), 6), "y": round(float(v[1]), 6), "z": round(float(v[2]), 6)}
+    return {"x": round(float(v[0]), _M), "y": round(float(v[1]), _M), "z": round(float(v[2]), _M)}
 
 
 def _quaternion(rotation: FloatArray) -> dict[str, float]:
     q = pin.Quaternion(rotation)
     q.normalize()
-    return {k: round(float(getattr(q, k)), 7) for k in "xyzw"}
+    return {k: round(float(getattr(q, k)), _Q) for k in "xyzw"}
 
 
 # A placement as the JSON of a transform's "translation" and "rotation" members. The /tf
@@ -93,9 +99,9 @@ def _placement(placement: pin.SE3) -> _Placement:
     q = pin.Quaternion(placement.rotation)
     q.normalize()
     qx, qy, qz, qw = q.coeffs().tolist()  # pinocchio's (Eigen's) order: x, y, z, w
-    translation = f'{{"x":{round(x, 6)!r},"y":{round(y, 6)!r},"z":{round(z, 6)!r}}}'
-    rotation = f'"x":{round(qx, 7)!r},"y":{round(qy, 7)!r},"z":{round(qz, 7)!r}'
-    return f'"translation":{translation},"rotation":{{{rotation},"w":{round(qw, 7)!r}}}'
+    translation = f'{{"x":{round(x, _M)!r},"y":{round(y, _M)!r},"z":{round(z, _M)!r}}}'
+    rotation = f'"x":{round(qx, _Q)!r},"y":{round(qy, _Q)!r},"z":{round(qz, _Q)!r}'
+    return f'"translation":{translation},"rotation":{{{rotation},"w":{round(qw, _Q)!r}}}'
 
 
 def _frame_ids(parent: str, child: str) -> str:
@@ -224,8 +230,8 @@ def _arrow(tip: Sequence[float], force: Sequence[float], color: dict[str, float]
     head = min(0.02, 0.3 * length)
     position = (tip[0] - length * dx, tip[1] - length * dy, tip[2] - length * dz)
     pose = {"position": _xyz(position), "orientation": _quaternion(rotation)}
-    arrow = {"pose": pose, "shaft_length": round(length - head, 6), "shaft_diameter": 0.006}
-    arrow |= {"head_length": round(head, 6), "head_diameter": 0.016, "color": color}
+    arrow = {"pose": pose, "shaft_length": round(length - head, _M), "shaft_diameter": 0.006}
+    arrow |= {"head_length": round(head, _M), "head_diameter": 0.016, "color": color}
     return _json(arrow)
 
 

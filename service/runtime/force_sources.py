@@ -62,14 +62,7 @@ class NetFtForce:
             return self._unhealthy(state, "no sample yet", "silent")
         if sample.problem is not None:
             return self._unhealthy(state, sample.problem)
-        age = sample.age_s + sample.lateness_s
-        if age > self.config.max_age:
-            # Old by its lateness though fresh by its arrival: the force watchdog would fault
-            # on it with no reason given, so it is stale here, named.
-            late = sample.lateness_s * 1e3
-            return self._unhealthy(
-                state, f"stale: newest sample {age * 1e3:.1f} ms old ({late:.1f} ms late)"
-            )
+        age = sample.age_s + sample.lateness_s  # at most max_age: the session judged it
         if self._problem is not None:
             log.info("%s: healthy again", self.name)
             self._problem = None

@@ -7,6 +7,7 @@ import asyncio
 
 import numpy as np
 
+from forceplan.adapters.netft import NetFtSession, RdtRecord, SessionConfig, encode_record
 from forceplan.adapters.netft.session import WrenchSample
 from forceplan.service.config import NetFtSourceConfig
 from forceplan.service.core.robot import RobotMode, RobotState
@@ -55,10 +56,22 @@ def test_a_fresh_sample_gives_its_wrench_and_its_age_with_the_lateness() -> None
     assert got.wrench_problem is None and abs(got.wrench_age - 0.015) < 1e-12
 
 
+def _late_then_silent_sample() -> WrenchSample:
+    """A real session's sample: records 20 ms late, then 35 ms of silence (55 ms old)."""
+    session = NetFtSession(SessionConfig(sample_rate_hz=1000.0, max_age_s=0.05))
+    session.start(0.0)
+    for k in range(1, 121):
+        at = 0.001 * k + (0.020 if k > 100 else 0.0)
+        session.receive_datagram(encode_record(RdtRecord(k, k, 0, (0, 0, -10, 0, 0, 0))), at)
+        session.take(at)
+    sample = session.take(0.140 + 0.035)
+    assert sample is not None
+    return sample
+
+
 def test_a_sample_old_by_its_lateness_is_stale_and_named() -> None:
-    """Received 30 ms ago and 30 ms late: 60 ms old, past the 50 ms of a stale stream. Given
+    """Received 35 ms ago and 20 ms late: 55 ms old, past the 50 ms of a stale stream. Given
     as healthy, the force watchdog would fault on its age with no reason to name."""
-    got = _apply(_sample(0.030, 0.030))
+    got = _apply(_late_then_silent_sample())
     assert got.wrench is None
-    assert got.wrench_problem is not None and got.wrench_problem.startswith("netft: stale")
-    assert "60.0 ms old" in got.wrench_problem and "30.0 ms late" in got.wrench_problem
+    assert got.wrench_problem == "netft: stale: newest sample 55.0 ms old (20.0 ms late)"

@@ -140,6 +140,25 @@ def test_a_stopped_stream_is_stale_not_late() -> None:
     assert all(p is not None and p.startswith("stale") for p in problems[55:]), problems
 
 
+def test_a_sample_old_by_its_lateness_is_stale_and_says_how_late() -> None:
+    """Records 20 ms late (not yet "delayed" at 30 ms) whose stream then stops: 35 ms after
+    the last arrived, what it measured is 55 ms old, past the 50 ms of a stale stream."""
+    s = session(sample_rate_hz=1000.0, max_age_s=0.05, max_lateness_s=0.03)
+    for k in range(1, 101):  # timely
+        s.receive_datagram(rec(k), 0.001 * k)
+        s.take(0.001 * k)
+    for k in range(101, 121):  # 20 ms late from here on
+        s.receive_datagram(rec(k), 0.001 * k + 0.020)
+        smp = s.take(0.001 * k + 0.020)
+        assert smp is not None and smp.healthy, smp
+    last = 0.120 + 0.020
+    early = s.take(last + 0.025)  # 45 ms old: not yet
+    assert early is not None and early.healthy, early
+    smp = s.take(last + 0.035)
+    assert smp is not None and smp.age_s == pytest.approx(0.035)
+    assert smp.problem == "stale: newest sample 55.0 ms old (20.0 ms late)"
+
+
 def test_with_ref_time_the_age_is_on_the_ref_clock() -> None:
     """Lockstep under load: the wall clock runs ten times faster than the robot's; a stream
     that follows the robot's clock is healthy, one that stops is stale in robot time."""
