@@ -182,9 +182,20 @@ def prepare(options: RealtimeOptions, others: Iterable[int] = ()) -> list[str]:
 
 async def busy_poll() -> None:
     """Yield to the event loop forever: with this task ready, each pass of the loop polls its
-    sockets without a timeout, so the loop's thread never sleeps (cancel it to stop)."""
+    sockets without a timeout, so the loop's thread never sleeps (cancel it to stop).
+
+    Each pass also hands the core to any task the kernel woke on it (``sched_yield``; with
+    nothing else ready it returns at once). Without it, the poll holds the core until the
+    next scheduler tick, 4 ms at CONFIG_HZ=250, and that task may be ``ksoftirqd`` with a
+    reply's delivery: one robot cycle (``bench/bench_busy_poll.py``)."""
+    hand_over = getattr(os, "sched_yield", _nothing)
     while True:
         await asyncio.sleep(0)
+        hand_over()
+
+
+def _nothing() -> None:
+    pass
 
 
 def _freeze_gc() -> str:

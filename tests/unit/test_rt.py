@@ -178,6 +178,27 @@ def test_busy_poll_keeps_the_loop_awake_and_its_timers_running() -> None:
     assert busy > 0.1 and busy > 4 * idle  # a polling one spends the core (even when shared)
 
 
+def test_busy_poll_hands_the_core_over_on_each_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A task the kernel wakes on the polling core (ksoftirqd) runs at the next pass, not at
+    the next scheduler tick."""
+    yields = 0
+
+    def count() -> None:
+        nonlocal yields
+        yields += 1
+
+    monkeypatch.setattr(os, "sched_yield", count)
+
+    async def poll_a_while() -> None:
+        spinner = asyncio.create_task(busy_poll())
+        for _ in range(50):
+            await asyncio.sleep(0)
+        spinner.cancel()
+
+    asyncio.run(poll_a_while())
+    assert yields >= 40
+
+
 KEEP_OFF_PROBE = """
 import json, os, subprocess, sys, threading, time
 from forceplan.service.runtime.rt import RealtimeOptions, prepare
