@@ -33,6 +33,10 @@ sent for that robot time in run 2 (from its recording). The echo leaves the arm 
 space, the replay drives it along the daemon's path into contact: the same sim doing the same
 physics, with a sensor side that costs what the echo costs. In lockstep, daemon against replay
 is what the daemon costs over the wire; replay against echo is what contact costs the sim.
+
+Each run also gets the machine's part: the steal time per CPU (/proc/stat), and how often the
+kernel's softirq threads ran and how long they waited for their CPU (their schedstat): work the
+kernel deferred there, a reply's delivery among it, waits behind whatever holds that CPU.
 """
 
 from __future__ import annotations
@@ -209,6 +213,30 @@ def _steal(before: dict[str, tuple[int, int]], after: dict[str, tuple[int, int]]
     return ", ".join(shares) or "not reported"
 
 
+def _softirq_threads() -> dict[str, tuple[int, int]]:
+    """Per ksoftirqd/N thread, (ns waited for its CPU, times it ran) from its schedstat: the
+    kernel's deferred interrupt work (a reply's delivery may be some) queues behind whatever
+    holds that CPU."""
+    out = {}
+    for task in Path("/proc").glob("[0-9]*"):
+        try:
+            name = (task / "comm").read_text().strip()
+            if name.startswith("ksoftirqd/"):
+                _, waited, slices = (task / "schedstat").read_text().split()
+                out[name] = (int(waited), int(slices))
+        except (OSError, ValueError):
+            continue
+    return dict(sorted(out.items()))
+
+
+def _softirq_waits(before: dict[str, tuple[int, int]], after: dict[str, tuple[int, int]]) -> str:
+    runs = []
+    for name, (waited, slices) in after.items():
+        waited0, slices0 = before.get(name, (waited, slices))
+        runs.append(f"{name} ran {slices - slices0}x, {(waited - waited0) * 1e-6:.1f} ms waiting")
+    return ", ".join(runs) or "not reported"
+
+
 def _wall_per_cycle(name: str, summary: str, arm: dict[str, Any]) -> str:
     """Lockstep: where a cycle's wall time went, by the sim's clock. `busy` is the sim's own
     step and send; the reply's mean latency is the sensor's part; the rest is the sim seeing
@@ -371,23 +399,25 @@ def _parser() -> argparse.ArgumentParser:
 def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> dict[str, float]:
     """Echo, daemon (and replay): their figures printed; the round's ratios returned."""
     out.mkdir(parents=True, exist_ok=True)
-    before = _cpu_times()
+    before, softirq_before = _cpu_times(), _softirq_threads()
     echo_sum = run_echo(
         args.config, args.duration, out / "echo.json", args.lockstep, args.pin, None,
         args.echo_polls,
     )  # fmt: skip
-    between = _cpu_times()
+    between, softirq_between = _cpu_times(), _softirq_threads()
     daemon_sum = run_daemon(
         args.config, args.duration, out / "daemon.json", args.rate, out / "daemon",
         args.lockstep, realtime,
     )  # fmt: skip
-    after = _cpu_times()
+    after, softirq_after = _cpu_times(), _softirq_threads()
     echo = json.loads((out / "echo.json").read_text())["arms"]["rob1"]
     daemon = json.loads((out / "daemon.json").read_text())["arms"]["rob1"]
     _print("echo", echo)
     _print("daemon", daemon)
     print(f"steal time (the hypervisor ran another guest): echo's run {_steal(before, between)}")
     print(f"                                               daemon's run {_steal(between, after)}")
+    print(f"softirq threads: echo's run {_softirq_waits(softirq_before, softirq_between)}")
+    print(f"                 daemon's run {_softirq_waits(softirq_between, softirq_after)}")
     ratios, found = [], {}
     for label, key in ROWS:
         e, d = echo["reply_latency_us"][key], daemon["reply_latency_us"][key]
