@@ -445,6 +445,7 @@ def one_round(args: argparse.Namespace, out: Path, realtime: dict[str, str]) -> 
             print(f"speed: replay of the daemon's targets {_speed(replay_sum)}")
             print(f"speed ratio daemon / replay: {_speed_ratio(daemon_sum, replay_sum)}")
         print(f"daemon's {_daemon_line(out / 'daemon' / 'daemon.log', 'lockstep: ')}")
+    print(f"daemon's {_daemon_line(out / 'daemon' / 'daemon.log', 'gc: ')}")
     table = _daemon_table(out / "daemon")  # read once: a 10-minute recording is 46 MB
     if isinstance(table, str):
         print(table)

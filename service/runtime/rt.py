@@ -224,6 +224,9 @@ class Collector:
         """Young collections run."""
         self.full = 0
         """Full collections run (at rest)."""
+        self.young_over_1ms = 0
+        self.longest_young_s = 0.0
+        """A young collection over the gap to the next feedback delays it: how long they took."""
 
     def after_cycle(self, resting: bool, now: float) -> None:
         if not self.enabled:
@@ -231,17 +234,30 @@ class Collector:
         gen0, gen1, _ = gc.get_threshold()
         count0, count1, _ = gc.get_count()
         if count0 >= gen0:  # what the interpreter would have done at its next allocation
+            start = time.perf_counter()
             gc.collect(1 if count1 >= gen1 else 0)
+            took = time.perf_counter() - start
             self.young += 1
+            self.young_over_1ms += took > 1e-3
+            self.longest_young_s = max(self.longest_young_s, took)
         if resting and now - self._last_full >= FULL_AT_REST_PERIOD_S:
             gc.collect()
             self._last_full = now
             self.full += 1
 
     def close(self) -> None:
-        """The interpreter collects by itself again (a daemon run inside a longer process)."""
+        """The interpreter collects by itself again (a daemon run inside a longer process);
+        what the collections after the replies took goes into the log."""
         if self.enabled:
             gc.enable()
+            log.info("rt: %s", self.summary())
+
+    def summary(self) -> str:
+        longest = self.longest_young_s * 1e3
+        return (
+            f"gc: {self.young} young collections after replies ({self.young_over_1ms} over"
+            f" 1 ms, the longest {longest:.2f} ms), {self.full} full at rest"
+        )
 
 
 def _pin(cpus: frozenset[int]) -> str:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -54,6 +55,7 @@ print(json.dumps({
     "kept_in_task": kept_in_task,
     "old_freed_at_rest": old() is None,
     "collections": [collector.young, collector.full],
+    "summary": collector.summary(),
     "enabled_after_close": (collector.close(), gc.isenabled())[1],
 }))
 """
@@ -88,6 +90,9 @@ def test_the_loop_collects_young_garbage_after_a_cycle_and_the_rest_only_at_rest
     assert got["kept_in_task"] is True and got["old_freed_at_rest"] is True
     assert got["collections"] == [1, 1]
     assert got["enabled_after_close"] is True
+    summary = str(got["summary"])  # what the exit log says the collections took
+    assert summary.startswith("gc: 1 young collections after replies (") and "1 full" in summary
+    assert re.search(r"the longest \d+\.\d\d ms", summary), summary
 
 
 def test_without_freezing_python_collects_as_usual() -> None:
