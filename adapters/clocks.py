@@ -4,10 +4,11 @@ process here stamps its sends and arrivals with.
 The offset between the two clocks is read with the realtime clock between two monotonic reads,
 keeping the try whose two monotonic reads lie closest together. Two plain reads
 (``monotonic() - time()``) are off by as long as the process was away between them: a vCPU
-the hypervisor took, another task on the core. Measured on this project's CI machine with a
-second busy process on the core, 153 of 5 million such pairs were off by over 1 ms, the worst
-by 8 ms; a reply that came in time then looks as if it came before its feedback was sent, and
-is counted missed.
+the hypervisor took, another task on the core. Measured on this project's CI machine kind with
+a second busy process on the core (`bench/bench_clock_offset.py`), 33 of 2 million such pairs
+were off by over 1 ms, the worst by 4 ms, against 9 µs at worst for the bracketed reading. A
+reply that came in time then looks as if it came before its feedback was sent, and is counted
+missed.
 """
 
 from __future__ import annotations

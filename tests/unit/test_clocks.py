@@ -41,7 +41,7 @@ def _use(monkeypatch: pytest.MonkeyPatch, fake: _ScriptedClocks) -> None:
 def test_a_preemption_between_the_reads_does_not_skew_the_offset(
     monkeypatch: pytest.MonkeyPatch, away_ns: int
 ) -> None:
-    """8 ms away between the first monotonic read and the realtime read (as measured on a
+    """8 ms away between the first monotonic read and the realtime read (4 ms measured on a
     loaded CI core) would put every stamp of that poll 8 ms early with two plain reads."""
     fake = _ScriptedClocks({1: away_ns})
     _use(monkeypatch, fake)
