@@ -18,7 +18,7 @@ import signal
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ from forceplan.service.core.cell import Cell
 from forceplan.service.core.cycle import ArmStep, StepRecord
 from forceplan.service.core.robot import RobotState
 from forceplan.service.core.supervisor import State
+from forceplan.service.errors import UserError
 from forceplan.service.runtime.arrival_stepper import ArrivalStepper
 from forceplan.service.runtime.control import CellControl
 from forceplan.service.runtime.force_sources import NetFtForce
@@ -64,6 +65,7 @@ class DaemonOptions:
     zenoh_connect: tuple[str, ...] = ()
     zenoh_config: Path | None = None
     state_decimation: int = 1
+    realtime: RealtimeOptions | None = None  # None: from the environment (FORCEPLAN_RT_*)
 
 
 StateListener = Callable[[str, StepRecord], None]  # (arm, what its step saw and decided)
@@ -156,7 +158,7 @@ class Daemon:
                 await force.open()
             with Recorder(self.recording_path, meta=self._meta()) as recorder, self._remote(loop):
                 self._recorder = recorder
-                realtime = RealtimeOptions.from_environ(os.environ)
+                realtime = self.options.realtime or RealtimeOptions.from_environ(os.environ)
                 writer = [] if recorder.writer_pid is None else [recorder.writer_pid]
                 prepare(realtime, others=writer)  # GC frozen, RT if granted
                 self._collector = Collector(realtime.freeze_gc, time.monotonic())
@@ -431,8 +433,14 @@ def _record(
 
 
 def run_daemon(config: ExperimentConfig, options: DaemonOptions) -> int:
-    """Run the daemon on uvloop when it is installed."""
-    daemon = Daemon(config, options)
+    """Run the daemon on uvloop when it is installed. The FORCEPLAN_RT_* settings are read
+    first: a bad one stops it before any port or file is opened."""
+    try:
+        realtime = RealtimeOptions.from_environ(os.environ)
+    except ValueError as exc:
+        hint = "the FORCEPLAN_RT_* settings are described in deploy/forceplan@.service"
+        raise UserError(str(exc), hint) from None
+    daemon = Daemon(config, replace(options, realtime=realtime))
     try:
         import uvloop
 

@@ -81,20 +81,29 @@ class RealtimeOptions:
 
     @classmethod
     def from_environ(cls, env: Mapping[str, str]) -> RealtimeOptions:
-        """Raises ValueError naming the variable for a value that does not parse."""
+        """Raises ValueError naming the variable for a value that does not parse, or the two
+        for settings that do not go together."""
         priority = _int(env, "FORCEPLAN_RT_PRIORITY")
         if priority is not None and not 1 <= priority <= 99:
             raise ValueError(f"FORCEPLAN_RT_PRIORITY must be 1-99, got {priority}")
         interval_us = _int(env, "FORCEPLAN_RT_SWITCH_INTERVAL_US")
         if interval_us is not None and interval_us <= 0:
             raise ValueError(f"FORCEPLAN_RT_SWITCH_INTERVAL_US must be > 0, got {interval_us}")
+        busy_poll = _flag(env, "FORCEPLAN_RT_BUSY_POLL", False)
+        if busy_poll and priority is not None:
+            raise ValueError(
+                "FORCEPLAN_RT_BUSY_POLL=1 with FORCEPLAN_RT_PRIORITY: a SCHED_FIFO loop that never"
+                " sleeps leaves the kernel's own threads on its CPU (ksoftirqd, which delivers"
+                " datagrams) only what the real-time throttle takes back, 50 ms a second by"
+                " default; set one of the two"
+            )
         return cls(
             fifo_priority=priority,
             cpus=_cpus(env.get("FORCEPLAN_RT_CPUS", "")),
             lock_memory=_flag(env, "FORCEPLAN_RT_MLOCK", False),
             freeze_gc=_flag(env, "FORCEPLAN_RT_GC", True),
             switch_interval_s=1e-3 if interval_us is None else interval_us * 1e-6,
-            busy_poll=_flag(env, "FORCEPLAN_RT_BUSY_POLL", False),
+            busy_poll=busy_poll,
             lockstep_spin=_spin_mode(env.get("FORCEPLAN_RT_LOCKSTEP_SPIN", "")),
         )
 

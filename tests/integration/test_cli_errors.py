@@ -6,6 +6,7 @@ that stderr is exactly one line naming the cause, with no traceback; `--debug` s
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
@@ -137,6 +138,35 @@ def test_a_users_mistake_is_one_line(name: str, tmp_path: Path) -> None:
     assert cause in lines[0], lines[0]
     assert ".rs:" not in lines[0]  # no library internals (zenoh's Rust source paths)
     assert not (tmp_path / "o").exists()  # a run that never started leaves no folder
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize(
+    ("settings", "cause"),
+    [
+        ({"FORCEPLAN_RT_BUSY_POLL": "spin"}, "FORCEPLAN_RT_BUSY_POLL must be 0 or 1"),
+        (
+            {"FORCEPLAN_RT_BUSY_POLL": "1", "FORCEPLAN_RT_PRIORITY": "50"},
+            "FORCEPLAN_RT_BUSY_POLL=1 with FORCEPLAN_RT_PRIORITY",
+        ),
+    ],
+)
+def test_bad_real_time_settings_stop_the_daemon_before_it_opens_anything(
+    settings: dict[str, str], cause: str, tmp_path: Path
+) -> None:
+    out = tmp_path / "o"
+    result = subprocess.run(
+        [sys.executable, "-m", "forceplan.service.cli", "run", str(EXP1), "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, **settings},
+    )
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr, result.stderr
+    assert cause in result.stderr
+    assert not out.exists()
 
 
 @pytest.mark.timeout(120)

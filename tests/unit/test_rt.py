@@ -150,6 +150,14 @@ def test_cpu_lists_and_ranges() -> None:
     assert RealtimeOptions.from_environ({}) == RealtimeOptions()
 
 
+def test_busy_polling_under_sched_fifo_is_refused_naming_both() -> None:
+    """A real-time thread that never sleeps starves the kernel's own threads on its CPU."""
+    env = {"FORCEPLAN_RT_BUSY_POLL": "1", "FORCEPLAN_RT_PRIORITY": "50"}
+    with pytest.raises(ValueError, match="FORCEPLAN_RT_BUSY_POLL=1 with FORCEPLAN_RT_PRIORITY"):
+        RealtimeOptions.from_environ(env)
+    assert RealtimeOptions.from_environ({**env, "FORCEPLAN_RT_BUSY_POLL": "0"}).fifo_priority == 50
+
+
 def test_busy_poll_is_off_unless_asked_and_parsed_as_a_flag() -> None:
     assert not RealtimeOptions.from_environ({}).busy_poll
     assert RealtimeOptions.from_environ({"FORCEPLAN_RT_BUSY_POLL": "1"}).busy_poll
