@@ -102,8 +102,9 @@ class EgmUdpTransport:
         replied = [False] * n
         commands: list[Command | None] = [None] * n
         arrivals: list[tuple[int, float]] = []
-        # kernel timestamps are CLOCK_REALTIME: move them onto the monotonic clock
-        to_monotonic = monotonic_minus_realtime_ns()
+        # Kernel stamps are CLOCK_REALTIME: onto the monotonic clock with one offset reading
+        # per poll, taken only once a stamped reply is there (a lockstep wait polls in a loop).
+        to_monotonic: int | None = None
         for i, (s, session) in enumerate(zip(self.socks, self.sessions, strict=True)):
             for _ in range(_MAX_DRAIN):
                 try:
@@ -120,16 +121,15 @@ class EgmUdpTransport:
                         answered = True
                     elif isinstance(ev, Dropped) and ev.reason != "foreign_peer":
                         answered = True  # counted by the session; still a reply
-                if answered:
-                    replied[i] = True
-                    arrivals.append(
-                        (
-                            i,
-                            time.monotonic()
-                            if at is None
-                            else realtime_to_monotonic(*at, to_monotonic),
-                        )
-                    )
+                if not answered:
+                    continue
+                replied[i] = True
+                if at is None:
+                    arrivals.append((i, time.monotonic()))
+                    continue
+                if to_monotonic is None:
+                    to_monotonic = monotonic_minus_realtime_ns()
+                arrivals.append((i, realtime_to_monotonic(*at, to_monotonic)))
         return Received(replied, commands, arrivals)
 
     def _receive(
